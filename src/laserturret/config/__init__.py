@@ -1,0 +1,154 @@
+"""Configuration: validated once at start, then plain frozen objects.
+
+Sources, highest priority first: environment variables ``LASERTURRET_<SECTION>__<KEY>``
+(nested keys joined by ``__``, e.g. ``LASERTURRET_TURRET__HEIGHT_M=0.4``), then the
+TOML file (``--config`` or ``LASERTURRET_CONFIG``), then the defaults, which equal
+the shipped ``config.toml`` (all devices simulated). Unknown keys are errors, in the
+file and in the environment.
+"""
+
+from __future__ import annotations
+
+import os
+import tomllib
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from pydantic import ValidationError
+from pydantic_settings import (
+    BaseSettings,
+    PydanticBaseSettingsSource,
+    SettingsConfigDict,
+)
+
+from laserturret.config._model import Section
+from laserturret.config.geometry import (
+    BodyConfig,
+    DwellConfig,
+    PointingConfig,
+    TrajectoryConfig,
+    TurretConfig,
+    WallConfig,
+)
+from laserturret.config.imu import ImuConfig
+from laserturret.config.mobile_base import MobileBaseConfig
+from laserturret.config.relloc import RellocConfig
+from laserturret.config.servos import ServosConfig
+from laserturret.errors import ConfigError
+
+ENV_PREFIX = "LASERTURRET_"
+ENV_CONFIG_FILE = "LASERTURRET_CONFIG"
+
+__all__ = [
+    "ENV_CONFIG_FILE",
+    "ENV_PREFIX",
+    "BodyConfig",
+    "DwellConfig",
+    "ImuConfig",
+    "LoopConfig",
+    "MobileBaseConfig",
+    "PointingConfig",
+    "RellocConfig",
+    "ServosConfig",
+    "Settings",
+    "TrajectoryConfig",
+    "TurretConfig",
+    "WallConfig",
+    "load_settings",
+]
+
+
+class LoopConfig(Section):
+    """The runtime tick."""
+
+    rate_hz: float = 50.0
+
+
+class Settings(BaseSettings):
+    """The whole resolved configuration."""
+
+    model_config = SettingsConfigDict(
+        env_prefix=ENV_PREFIX,
+        env_nested_delimiter="__",
+        extra="forbid",
+        frozen=True,
+    )
+
+    loop: LoopConfig = LoopConfig()
+    turret: TurretConfig = TurretConfig()
+    body: BodyConfig = BodyConfig()
+    pointing: PointingConfig = PointingConfig()
+    trajectory: TrajectoryConfig = TrajectoryConfig()
+    dwell: DwellConfig = DwellConfig()
+    relloc: RellocConfig = RellocConfig()
+    servos: ServosConfig = ServosConfig()
+    mobile_base: MobileBaseConfig = MobileBaseConfig()
+    imu: ImuConfig = ImuConfig()
+
+    @classmethod
+    def settings_customise_sources(
+        cls,
+        settings_cls: type[BaseSettings],
+        init_settings: PydanticBaseSettingsSource,
+        env_settings: PydanticBaseSettingsSource,
+        dotenv_settings: PydanticBaseSettingsSource,
+        file_secret_settings: PydanticBaseSettingsSource,
+    ) -> tuple[PydanticBaseSettingsSource, ...]:
+        # The file's contents arrive as init arguments (see load_settings), which
+        # would outrank the environment; put the environment first instead.
+        return (env_settings, init_settings)
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        with path.open("rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError as err:
+        raise ConfigError(f"{path}: no such config file") from err
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read: {err.strerror}") from err
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{path}: not valid TOML: {err}") from err
+
+
+def _check_env_keys(environ: Mapping[str, str]) -> None:
+    """Refuse ``LASERTURRET_*`` variables that name no section (pydantic ignores them)."""
+    sections = set(Settings.model_fields)
+    for key in environ:
+        if not key.startswith(ENV_PREFIX) or key == ENV_CONFIG_FILE:
+            continue
+        section = key[len(ENV_PREFIX):].split("__", 1)[0].lower()
+        if section not in sections:
+            raise ConfigError(f"environment variable {key}: unknown section {section!r}")
+
+
+def _describe(err: ValidationError, origin: str) -> str:
+    lines = [f"{origin}: invalid configuration"]
+    for e in err.errors():
+        key = ".".join(str(p) for p in e["loc"])
+        reason = "unknown key" if e["type"] == "extra_forbidden" else e["msg"]
+        lines.append(f"  {key}: {reason} (got {e['input']!r})")
+    return "\n".join(lines)
+
+
+def load_settings(path: str | Path | None = None) -> Settings:
+    """Load, merge and validate the configuration.
+
+    Args:
+        path: TOML file; ``None`` falls back to ``$LASERTURRET_CONFIG``, then to the
+            defaults alone.
+
+    Raises:
+        ConfigError: unreadable file, bad TOML, unknown key or invalid value; the
+            message names the file and the dotted key.
+    """
+    if path is None and os.environ.get(ENV_CONFIG_FILE):
+        path = os.environ[ENV_CONFIG_FILE]
+    data = _read_toml(Path(path)) if path is not None else {}
+    _check_env_keys(os.environ)
+    origin = str(path) if path is not None else "defaults"
+    try:
+        return Settings(**data)
+    except ValidationError as err:
+        raise ConfigError(_describe(err, origin + " + environment")) from err
