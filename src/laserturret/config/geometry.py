@@ -40,7 +40,7 @@ class TurretConfig(Section):
     pan_max_deg: float = Field(150.0, ge=0.0, le=180.0)
     tilt_min_deg: float = Field(0.0, ge=-180.0, le=180.0, description="0 = beam straight down")
     tilt_max_deg: float = Field(88.0, ge=-180.0, le=180.0, description="90 = beam horizontal")
-    max_range_m: float = Field(7.0, gt=0.0, description="no dot farther than this from the pan axis")
+    max_range_m: float = Field(7.0, gt=0.0, description="no dot farther from the pan axis")
     servo: Literal["ax12", "mx64"] = Field("mx64", description="servo model for quantization")
     wall: WallConfig = WallConfig()
 

@@ -1,0 +1,1 @@
+"""Pure geometry (numpy, no I/O): frames, planes, turret kinematics, pointing, trajectories."""
