@@ -54,8 +54,8 @@ class TurretConfig(Section):
 class BodyConfig(Section):
     """Body measures of the user (metres) for the head-finger pointing model.
 
-    Any measure left unset is derived from ``height_m`` with the ratios of the
-    reference body (1.835 m: shoulder 1.47, eyes 0.22 above it, arm 0.51 + 0.18).
+    Any measure left unset is derived from ``height_m`` with published segment
+    ratios (Drillis & Contini; see ``geometry.pointing``).
     """
 
     height_m: float = Field(1.835, gt=1.0, lt=2.5)
