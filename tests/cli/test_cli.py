@@ -14,7 +14,7 @@ def test_help_lists_every_command_group(capsys: pytest.CaptureFixture[str]) -> N
     with pytest.raises(SystemExit) as exc:
         main(["--help"])
     assert exc.value.code == 0
-    out = capsys.readouterr().out
+    out = " ".join(capsys.readouterr().out.split())  # argparse wraps long help lines
     sub = next(a for a in build_parser()._actions if a.dest == "command")
     helps = {c.dest: c.help for c in sub._choices_actions}  # type: ignore[attr-defined]
     assert len(helps) >= len(COMMAND_MODULES)

@@ -1,0 +1,48 @@
+"""``laserturret point``: the pointing ray and floor point for one IMU quaternion."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+
+from laserturret.cli import EXIT_NO_ANSWER, EXIT_OK, EXIT_USAGE
+from laserturret.config import load_settings
+from laserturret.geometry.pointing import Miss, PointingModel
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``point`` command."""
+    p = sub.add_parser(
+        "point", help="pointing ray and floor point (human_footprint) for an IMU quaternion"
+    )
+    for name in ("qw", "qx", "qy", "qz"):
+        p.add_argument(name, type=float, help=f"IMU orientation, {name[1]} component")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=_point)
+
+
+def _point(args: argparse.Namespace) -> int:
+    settings = load_settings(args.config)
+    model = PointingModel.from_config(settings.body, settings.pointing)
+    q = np.array([args.qx, args.qy, args.qz, args.qw])
+    if np.linalg.norm(q) < 1e-9:
+        print("laserturret point: the quaternion has zero length")
+        return EXIT_USAGE
+    ray = model.ray(q)
+    hit = model.intersect(ray)
+    result = {
+        "frame": "human_footprint",
+        "ray_origin": ray.origin.round(6).tolist(),
+        "ray_dir": ray.direction.round(6).tolist(),
+        "floor_point": None if isinstance(hit, Miss) else hit.round(6).tolist(),
+        "reason": hit.value if isinstance(hit, Miss) else None,
+    }
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(f"ray origin   {result['ray_origin']} m (human_footprint)")
+        print(f"ray dir      {result['ray_dir']}")
+        print(f"floor point  {result['floor_point'] or 'none: ' + str(result['reason'])}")
+    return EXIT_NO_ANSWER if isinstance(hit, Miss) else EXIT_OK
