@@ -86,7 +86,10 @@ class TrajectoryConfig(Section):
     """The infinity shape drawn for relloc (thesis listing B.6), in ``base_frame``."""
 
     center_m: tuple[float, float] = (1.5, 0.0)
-    size_m: float = Field(1.0, gt=0.0, description="extent along y; x extent is half")
+    size_m: float = Field(
+        1.0, gt=0.0,
+        description="listing B.6 scale (its 100 cm): spans +-size_m in y, +-size_m/(2 sqrt 2) in x",
+    )
     duration_s: float = Field(5.0, gt=0.0)
     rate_hz: float = Field(50.0, gt=0.0, le=1000.0)
 
