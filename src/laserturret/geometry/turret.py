@@ -78,6 +78,10 @@ HORIZON_EPS = 1e-9
 #: length sqrt(D^2 - T^2) would be below ~1e-4 m and the tilt ill-conditioned.
 CIRCLE_EPS_M = 1e-9
 
+#: Rounding slack at the joint limits (radians): a target computed from a joint
+#: exactly at its limit must come back reachable; the result is clamped onto it.
+LIMIT_TOL_RAD = 1e-12
+
 #: A target this far (metres) from the plane it is claimed to lie on is refused.
 ON_PLANE_TOL_M = 1e-6
 
@@ -144,6 +148,22 @@ class JointLimits:
         return (
             self.pan_min_rad <= pan_rad <= self.pan_max_rad
             and self.tilt_min_rad <= tilt_rad <= self.tilt_max_rad
+        )
+
+    def admit(self, pan_rad: float, tilt_rad: float) -> JointAngles | None:
+        """The angles, clamped onto the limits if within :data:`LIMIT_TOL_RAD` past them.
+
+        ``None`` when they lie farther outside.
+        """
+        tol = LIMIT_TOL_RAD
+        if not (
+            self.pan_min_rad - tol <= pan_rad <= self.pan_max_rad + tol
+            and self.tilt_min_rad - tol <= tilt_rad <= self.tilt_max_rad + tol
+        ):
+            return None
+        return JointAngles(
+            min(max(pan_rad, self.pan_min_rad), self.pan_max_rad),
+            min(max(tilt_rad, self.tilt_min_rad), self.tilt_max_rad),
         )
 
 
@@ -367,15 +387,18 @@ class Turret:
                 f"needs tilt {math.degrees(tilt):.2f} deg, the beam would not point down",
             )
         lim = self.limits
-        if lim.contains(pan, tilt):
-            return JointAngles(pan, tilt)
+        joints = lim.admit(pan, tilt)
+        if joints is not None:
+            return joints
         # The same dot seen with the pan turned half a turn: the target is behind
         # the beam plane's zero, tilt goes the other way (only useful with negative
         # tilt limits).
         pan_alt = _wrap(pan + math.pi)
         tilt_alt = math.atan2(w_m, -l_m) + arm
-        if math.cos(tilt_alt) > HORIZON_EPS and lim.contains(pan_alt, tilt_alt):
-            return JointAngles(pan_alt, tilt_alt)
+        if math.cos(tilt_alt) > HORIZON_EPS:
+            joints = lim.admit(pan_alt, tilt_alt)
+            if joints is not None:
+                return joints
         return Unreachable(
             UnreachableReason.JOINT_LIMIT,
             f"needs pan {math.degrees(pan):.2f} deg, tilt {math.degrees(tilt):.2f} deg",
@@ -439,8 +462,8 @@ class Turret:
             pan_alt = np.where(pan > 0.0, pan - np.pi, pan + np.pi)
             tilt_alt = np.arctan2(w_m, -l_m) + arm
             alt = ~ok & (np.cos(tilt_alt) > HORIZON_EPS) & _within(pan_alt, tilt_alt, lim)
-            pan = np.where(alt, pan_alt, pan)
-            tilt = np.where(alt, tilt_alt, tilt)
+            pan = np.clip(np.where(alt, pan_alt, pan), lim.pan_min_rad, lim.pan_max_rad)
+            tilt = np.clip(np.where(alt, tilt_alt, tilt), lim.tilt_min_rad, lim.tilt_max_rad)
             _mark(reason, ~(ok | alt), UnreachableReason.JOINT_LIMIT)
         bad = reason != 0
         return IkBatch(np.where(bad, np.nan, pan), np.where(bad, np.nan, tilt), reason)
@@ -511,9 +534,11 @@ def _mark(reason: NDArray[np.int8], where: NDArray[np.bool_], value: Unreachable
 
 
 def _within(pan: FloatArray, tilt: FloatArray, lim: JointLimits) -> NDArray[np.bool_]:
+    """The batch form of :meth:`JointLimits.admit`'s test."""
+    tol = LIMIT_TOL_RAD
     return np.asarray(
-        (pan >= lim.pan_min_rad) & (pan <= lim.pan_max_rad)
-        & (tilt >= lim.tilt_min_rad) & (tilt <= lim.tilt_max_rad)
+        (pan >= lim.pan_min_rad - tol) & (pan <= lim.pan_max_rad + tol)
+        & (tilt >= lim.tilt_min_rad - tol) & (tilt <= lim.tilt_max_rad + tol)
     )
 
 
