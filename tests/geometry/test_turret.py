@@ -42,7 +42,8 @@ def _polar(r: float, pan: float, z: float = 0.0) -> tuple[float, float, float]:
 def _reach_m(turret: Turret, z_m: float) -> tuple[float, float]:
     """A floor-distance band on the plane at ``z_m`` that the turret can certainly hit."""
     drop = turret.height_m - z_m
-    return turret.offset_m + 0.05, min(turret.max_range_m, drop * math.tan(math.radians(80.0)))
+    far = min(turret.max_range_m - 1e-6, drop * math.tan(math.radians(80.0)))
+    return turret.offset_m + 0.05, far
 
 
 def _assert_hits(turret: Turret, target: tuple[float, float, float], plane: Plane) -> None:
