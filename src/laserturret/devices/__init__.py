@@ -1,0 +1,1 @@
+"""Device drivers: one interface module per role, one package per device."""

@@ -1,0 +1,150 @@
+"""The wrist-IMU role: orientation samples, button, LED, haptic, battery, link state.
+
+Frames and units
+    ``q_world_sensor`` is the board's sensor-fusion orientation as a unit quaternion
+    (x, y, z, w), scalar last: it rotates vectors from the sensor (BMI160 chip) frame
+    into the IMU's world frame. In ``ndof`` mode that world frame has absolute heading
+    (magnetic north); in ``imu_plus`` its yaw origin is arbitrary and drifts slowly.
+    No mounting rotation, arm axis or yaw origin is applied here; that is the pointing
+    model's job (``[pointing]`` config, ``geometry/pointing.py``).
+
+Time
+    ``stamp_ns`` is the host clock (``time.monotonic_ns`` unless a clock is injected)
+    at the moment the notification arrived. MetaWear quaternions carry no board time
+    stamp (an accounter would not fit in one 20-byte notification).
+
+Rate
+    Fusion runs at 100 Hz on the board. :meth:`Imu.samples` yields every n-th sample
+    so that its rate is the configured ``sample_rate_hz`` (50 Hz, the loop rate);
+    :meth:`Imu.latest` always returns the newest sample.
+
+Non-blocking
+    Every method is safe to call from the one asyncio loop that ticks at 50 Hz: none
+    blocks, the awaitable ones wait only for BLE round trips (bounded by timeouts).
+
+Exceptions
+    :meth:`Imu.start` raises ``DeviceNotFoundError`` (no board advertising),
+    ``DeviceInitError`` (wrong model or firmware, bootloader mode, a needed module
+    missing) or ``DeviceTimeoutError``. Commands while the link is down raise
+    ``DeviceIOError``; a reply that does not come raises ``DeviceTimeoutError``.
+    After a successful start a lost link is never an exception: the implementation
+    reconnects with backoff and reports it through :meth:`Imu.link_events`.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import AsyncIterator
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+Quat = tuple[float, float, float, float]
+"""A quaternion (x, y, z, w), scalar last."""
+
+
+class LinkState(enum.Enum):
+    """Where the IMU link is. Transitions are reported as :class:`LinkEvent`."""
+
+    DISCONNECTED = "disconnected"
+    """No link; a reconnect is pending (backoff) or start has not run."""
+    CONNECTING = "connecting"
+    """Scanning, connecting, clearing and configuring the board."""
+    STREAMING = "streaming"
+    """Configured; quaternions flow."""
+    CLOSED = "closed"
+    """Closed by the host; terminal."""
+
+
+class LedPattern(enum.Enum):
+    """User feedback on the bracelet's RGB LED."""
+
+    OFF = "off"
+    CONNECTED = "connected"
+    RELLOC_RUNNING = "relloc_running"
+    RELLOC_DONE = "relloc_done"
+    ERROR = "error"
+
+
+@dataclass(frozen=True, slots=True)
+class OrientationSample:
+    """One fusion output.
+
+    Attributes:
+        q_world_sensor: orientation (x, y, z, w), sensor frame -> IMU world frame.
+        stamp_ns: host arrival time of the notification.
+        seq: fusion samples received on this link before this one (gaps show drops).
+        link: connection number, 1 for the first link; a reconnect increments it.
+    """
+
+    q_world_sensor: Quat
+    stamp_ns: int
+    seq: int
+    link: int
+
+
+@dataclass(frozen=True, slots=True)
+class ButtonEvent:
+    """The push button changed state (``pressed`` True on press, False on release)."""
+
+    pressed: bool
+    stamp_ns: int
+
+
+@dataclass(frozen=True, slots=True)
+class BatteryState:
+    """Battery as reported by the board."""
+
+    charge_pct: int
+    voltage_v: float
+    stamp_ns: int
+
+
+@dataclass(frozen=True, slots=True)
+class LinkEvent:
+    """A link state transition; ``reason`` says why (empty for ordinary steps)."""
+
+    state: LinkState
+    stamp_ns: int
+    reason: str = ""
+
+
+@runtime_checkable
+class Imu(Protocol):
+    """The wrist IMU as the daemon sees it (hardware and emulator alike)."""
+
+    async def start(self) -> None:
+        """Connect, configure and start streaming; returns once samples flow."""
+
+    async def close(self) -> None:
+        """Stop streaming, leave the board idle (fusion off, LED clear), disconnect."""
+
+    @property
+    def link_state(self) -> LinkState:
+        """The current link state."""
+
+    def latest(self) -> OrientationSample | None:
+        """The newest sample of any link, or None before the first one."""
+
+    def samples(self) -> AsyncIterator[OrientationSample]:
+        """Samples decimated to ``sample_rate_hz``, from now until close.
+
+        Each call is an independent subscriber with a bounded queue; a subscriber
+        that falls behind loses its oldest samples, never blocks the producer.
+        """
+
+    def button_events(self) -> AsyncIterator[ButtonEvent]:
+        """Button presses and releases, from now until close."""
+
+    def link_events(self) -> AsyncIterator[LinkEvent]:
+        """Link state transitions, from now until close."""
+
+    async def set_led(self, pattern: LedPattern) -> None:
+        """Show a feedback pattern (replaces the previous one)."""
+
+    async def haptic_pulse(
+        self, duration_s: float | None = None, strength_pct: float | None = None
+    ) -> None:
+        """Run the vibration motor once (config defaults when arguments are None)."""
+
+    async def read_battery(self) -> BatteryState:
+        """Read the battery charge and voltage."""

@@ -1,0 +1,1 @@
+"""MetaMotionR (MetaWear) over BLE: pure codec, GATT transport seam, async client."""

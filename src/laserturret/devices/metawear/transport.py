@@ -1,0 +1,210 @@
+"""The GATT transport seam: what the MetaWear client needs from a BLE link.
+
+One transport object is one connection: the client asks its factory for a new one
+for every (re)connect and drops it afterwards. That sidesteps bleak's doubled
+notification callbacks on a reused client (hbldh/bleak#2002): a transport that has
+disconnected delivers nothing more.
+
+The board emulator (``laserturret.sim.metawear_board``) implements the same
+interface, so everything above this module is the real code in tests.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Protocol
+
+from bleak import BleakClient, BleakScanner
+from bleak.backends.device import BLEDevice
+from bleak.backends.scanner import AdvertisementData
+from bleak.exc import BleakError
+
+from laserturret.errors import DeviceIOError, DeviceNotFoundError, DeviceTimeoutError
+from laserturret.log import get_logger
+
+NotifyCallback = Callable[[bytes], None]
+"""Receives one notification's bytes, on the event loop; must not block."""
+DisconnectCallback = Callable[[], None]
+"""Called once, on the event loop, when the link drops (not after ``disconnect``)."""
+
+_log = get_logger("imu.transport")
+
+
+class GattTransport(Protocol):
+    """One BLE connection to one peripheral.
+
+    Every method raises ``DeviceIOError`` when the link is down or the stack fails,
+    ``DeviceTimeoutError`` when it does not answer in time.
+    """
+
+    async def connect(self) -> None:
+        """Find the peripheral and connect (raises ``DeviceNotFoundError`` if absent)."""
+
+    async def disconnect(self) -> None:
+        """Close the link; idempotent, never raises."""
+
+    def has_service(self, uuid: str) -> bool:
+        """Whether the connected peripheral offers this GATT service."""
+
+    async def read(self, uuid: str) -> bytes:
+        """Read a characteristic's value."""
+
+    async def write(self, uuid: str, data: bytes, *, response: bool) -> None:
+        """Write a characteristic, with or without ATT response."""
+
+    async def start_notify(self, uuid: str, callback: NotifyCallback) -> None:
+        """Enable notifications on a characteristic."""
+
+    async def stop_notify(self, uuid: str) -> None:
+        """Disable notifications on a characteristic."""
+
+
+TransportFactory = Callable[[DisconnectCallback], GattTransport]
+"""Makes a fresh, unconnected transport whose link loss calls the given callback."""
+
+
+class BleakTransport:
+    """:class:`GattTransport` over bleak: a fresh scan and ``BleakClient`` per object.
+
+    BlueZ may delete the device object after a disconnect (bleak#676), so every
+    connect scans again: by address when one is given, else by advertised name.
+    """
+
+    def __init__(
+        self,
+        on_disconnect: DisconnectCallback,
+        *,
+        address: str | None,
+        name: str,
+        adapter: str | None,
+        scan_timeout_s: float,
+        connect_timeout_s: float,
+    ) -> None:
+        self._on_disconnect = on_disconnect
+        self._address = address
+        self._name = name
+        self._adapter = adapter
+        self._scan_timeout_s = scan_timeout_s
+        self._connect_timeout_s = connect_timeout_s
+        self._client: BleakClient | None = None
+        self._closed = False
+
+    async def _find(self) -> BLEDevice:
+        kwargs = {"bluez": {"adapter": self._adapter}} if self._adapter else {}
+        try:
+            if self._address is not None:
+                device = await BleakScanner.find_device_by_address(
+                    self._address, timeout=self._scan_timeout_s, **kwargs  # type: ignore[arg-type]
+                )
+            else:
+
+                def match(dev: BLEDevice, adv: AdvertisementData) -> bool:
+                    return (adv.local_name or dev.name) == self._name
+
+                device = await BleakScanner.find_device_by_filter(
+                    match, timeout=self._scan_timeout_s, **kwargs  # type: ignore[arg-type]
+                )
+        except BleakError as err:
+            raise DeviceIOError(f"BLE scan failed: {err}") from err
+        if device is None:
+            target = self._address or f"name {self._name!r}"
+            raise DeviceNotFoundError(
+                f"no MetaWear board {target} advertising within {self._scan_timeout_s} s"
+            )
+        return device
+
+    def _lost(self, _client: BleakClient) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self._on_disconnect()
+
+    async def connect(self) -> None:
+        device = await self._find()
+        client = BleakClient(
+            device,
+            self._lost,
+            timeout=self._connect_timeout_s,
+            bluez={"adapter": self._adapter} if self._adapter else {},
+        )
+        try:
+            await client.connect()
+        except TimeoutError as err:
+            raise DeviceTimeoutError(f"connect to {device.address} timed out") from err
+        except BleakError as err:
+            raise DeviceIOError(f"connect to {device.address} failed: {err}") from err
+        self._client = client
+        _log.info("connected", address=device.address, name=device.name)
+
+    def _live(self) -> BleakClient:
+        if self._client is None or self._closed or not self._client.is_connected:
+            raise DeviceIOError("BLE link is down")
+        return self._client
+
+    async def disconnect(self) -> None:
+        self._closed = True
+        client, self._client = self._client, None
+        if client is None:
+            return
+        try:
+            await client.disconnect()
+        except (BleakError, OSError, TimeoutError) as err:
+            _log.warning("disconnect failed", error=str(err))
+
+    def has_service(self, uuid: str) -> bool:
+        return self._live().services.get_service(uuid) is not None
+
+    async def read(self, uuid: str) -> bytes:
+        try:
+            return bytes(await self._live().read_gatt_char(uuid))
+        except BleakError as err:
+            raise DeviceIOError(f"read {uuid} failed: {err}") from err
+
+    async def write(self, uuid: str, data: bytes, *, response: bool) -> None:
+        # response= is always explicit: bleak's default would pick write-with-response
+        # for the command characteristic and double every round trip.
+        try:
+            await self._live().write_gatt_char(uuid, data, response=response)
+        except BleakError as err:
+            raise DeviceIOError(f"write {data.hex(' ')} failed: {err}") from err
+
+    async def start_notify(self, uuid: str, callback: NotifyCallback) -> None:
+        def deliver(_char: object, data: bytearray) -> None:
+            if not self._closed:
+                callback(bytes(data))
+
+        try:
+            # StartNotify, not AcquireNotify: a board that is still streaming from an
+            # earlier connection notifies before the CCCD write completes (bleak#1885).
+            await self._live().start_notify(uuid, deliver, bluez={"use_start_notify": True})
+        except BleakError as err:
+            raise DeviceIOError(f"start_notify {uuid} failed: {err}") from err
+
+    async def stop_notify(self, uuid: str) -> None:
+        try:
+            await self._live().stop_notify(uuid)
+        except BleakError as err:
+            raise DeviceIOError(f"stop_notify {uuid} failed: {err}") from err
+
+
+def bleak_transport_factory(
+    *,
+    address: str | None,
+    name: str,
+    adapter: str | None,
+    scan_timeout_s: float,
+    connect_timeout_s: float,
+) -> TransportFactory:
+    """A factory of :class:`BleakTransport` objects with these settings."""
+
+    def make(on_disconnect: DisconnectCallback) -> GattTransport:
+        return BleakTransport(
+            on_disconnect,
+            address=address,
+            name=name,
+            adapter=adapter,
+            scan_timeout_s=scan_timeout_s,
+            connect_timeout_s=connect_timeout_s,
+        )
+
+    return make

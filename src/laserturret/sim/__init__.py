@@ -1,0 +1,1 @@
+"""Simulators: the device side of the real protocols."""
