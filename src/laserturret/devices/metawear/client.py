@@ -145,11 +145,16 @@ class _Hub(Generic[T]):
         self._closed = True
         self.publish(None)
 
-    async def iterate(self) -> AsyncIterator[T]:
-        if self._closed:
-            return
+    def iterate(self) -> AsyncIterator[T]:
+        """Subscribe now (not at the first ``anext``): nothing published after the call is lost."""
         q: asyncio.Queue[T | None] = asyncio.Queue(QUEUE_LEN)
-        self._queues.add(q)
+        if self._closed:
+            q.put_nowait(None)
+        else:
+            self._queues.add(q)
+        return self._drain(q)
+
+    async def _drain(self, q: asyncio.Queue[T | None]) -> AsyncIterator[T]:
         try:
             while (item := await q.get()) is not None:
                 yield item
