@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import struct
 
@@ -112,7 +113,7 @@ def test_event_record_without_parameters() -> None:
 
 
 def test_event_record_refuses_a_header_only_fragment() -> None:
-    with pytest.raises(ValueError, match="2..20 bytes"):
+    with pytest.raises(ValueError, match=r"2\.\.20 bytes"):
         codec.event_record(codec.DISCONNECT_EVENT, b"\x19")
 
 
@@ -224,10 +225,8 @@ def test_quaternion_round_trip(q: tuple[float, float, float, float]) -> None:
 @settings(max_examples=300)
 @given(st.binary(max_size=24))
 def test_arbitrary_bytes_decode_or_raise_protocol_error(data: bytes) -> None:
-    try:
+    with contextlib.suppress(ProtocolError):
         codec.decode_notification(data)
-    except ProtocolError:
-        pass
 
 
 @settings(max_examples=200)
