@@ -8,8 +8,8 @@ seam. Like the real board:
   disconnect and is wiped only by a reset (``fe 01``); a reconnecting client that
   enables notifications gets the old stream at once;
 - quaternions (100 Hz of board time) flow only when every configuration step is
-  done: fusion mode, acc + gyro (+ mag in NDoF) configured, interrupt-enabled and
-  started, the quaternion output bit set, fusion enabled and the register subscribed;
+  done: fusion mode, acc + gyro (+ mag with its repetitions in NDoF) configured,
+  interrupt-enabled and started, the quaternion output bit set, fusion enabled and the register subscribed;
 - on link loss the commands recorded on the disconnect event run.
 
 Time is the board's own (``t_s``), moved by :meth:`MetaMotionR.advance`; tests drive
@@ -352,6 +352,8 @@ class MetaMotionR:
             s.sensors[m].config is not None and s.sensors[m].interrupt and s.sensors[m].running
             for m in needed
         )
+        if s.fusion_mode == FusionMode.NDOF and s.mag_repetitions is None:
+            return False
         return (
             sensors_ok
             and bool(s.fusion_output & codec.FUSION_OUTPUT_QUATERNION)
