@@ -9,7 +9,8 @@ seam. Like the real board:
   enables notifications gets the old stream at once;
 - quaternions (100 Hz of board time) flow only when every configuration step is
   done: fusion mode, acc + gyro (+ mag with its repetitions in NDoF) configured,
-  interrupt-enabled and started, the quaternion output bit set, fusion enabled and the register subscribed;
+  interrupt-enabled and started, the quaternion output bit set, fusion enabled and
+  the register subscribed;
 - on link loss the commands recorded on the disconnect event run.
 
 Time is the board's own (``t_s``), moved by :meth:`MetaMotionR.advance`; tests drive
