@@ -62,8 +62,6 @@ from laserturret.devices.metawear.transport import (
 from laserturret.errors import DeviceError, DeviceInitError, DeviceIOError, DeviceTimeoutError
 from laserturret.log import get_logger
 
-_log = get_logger("imu.metawear")
-
 QUEUE_LEN: Final = 64
 """Per-subscriber queue: ~1.3 s at 50 Hz; a consumer stalled longer wants fresh data."""
 STATS_LOG_PERIOD_NS: Final = 10_000_000_000
@@ -222,6 +220,9 @@ class MetaWearImu(Imu):
         *,
         clock_ns: Callable[[], int] = time.monotonic_ns,
     ) -> None:
+        # Bound here, not at import: structlog binds the configuration current at
+        # bind time, and logging is configured after the modules are imported.
+        self._log = get_logger("imu.metawear")
         self._config = config
         self._factory = transport_factory
         self._clock_ns = clock_ns
@@ -299,7 +300,7 @@ class MetaWearImu(Imu):
                 async with asyncio.timeout(CLOSE_TIMEOUT_S):
                     await self._shutdown_board(link)
             except (DeviceError, TimeoutError) as err:
-                _log.warning("clean shutdown incomplete", error=str(err))
+                self._log.warning("clean shutdown incomplete", error=str(err))
         if link is not None:
             await self._drop(link)
         self._set_state(LinkState.CLOSED, "closed by host")
@@ -335,7 +336,7 @@ class MetaWearImu(Imu):
     def _set_state(self, state: LinkState, reason: str = "") -> None:
         if state is self._state:
             return
-        _log.info("link state", state=state.value, previous=self._state.value, reason=reason)
+        self._log.info("link state", state=state.value, previous=self._state.value, reason=reason)
         self._state = state
         self._link_hub.publish(LinkEvent(state, self._clock_ns(), reason))
 
@@ -360,7 +361,7 @@ class MetaWearImu(Imu):
                 self._set_state(LinkState.DISCONNECTED, reason)
                 current = None
             delay = self._backoff_s(failures)
-            _log.info("reconnecting", in_s=delay, failures=failures)
+            self._log.info("reconnecting", in_s=delay, failures=failures)
             await asyncio.sleep(delay)
             try:
                 current = await self._connect_once()
@@ -438,7 +439,7 @@ class MetaWearImu(Imu):
             raise DeviceInitError(
                 f"firmware {info.firmware} is older than {self._config.min_firmware}; update it"
             )
-        _log.info("board identified", model=info.model, firmware=info.firmware,
+        self._log.info("board identified", model=info.model, firmware=info.firmware,
                   hardware=info.hardware, serial=info.serial)
         return info
 
@@ -471,7 +472,7 @@ class MetaWearImu(Imu):
             if reply.present:
                 link.modules[module] = reply
             else:
-                _log.info("module absent", module=module.name)
+                self._log.info("module absent", module=module.name)
         need = [Module.ACCELEROMETER, Module.GYRO, Module.SENSOR_FUSION]
         if self._config.fusion_mode == "ndof":
             need.append(Module.MAGNETOMETER)
@@ -505,7 +506,7 @@ class MetaWearImu(Imu):
                 reply = await self._request(link, [entry, params], codec.EVENT_ID_HEADER)
                 assert isinstance(reply, EventRecorded)
         else:
-            _log.warning("board cannot stop fusion on link loss (settings rev < 2)")
+            self._log.warning("board cannot stop fusion on link loss (settings rev < 2)")
         mag: list[bytes] = []
         if ndof:
             if link.modules[Module.MAGNETOMETER].revision >= _MAG_STOP_REVISION:
@@ -603,7 +604,7 @@ class MetaWearImu(Imu):
             self._malformed += 1
             if not link.malformed_logged:
                 link.malformed_logged = True
-                _log.warning("malformed notification skipped", error=str(err))
+                self._log.warning("malformed notification skipped", error=str(err))
             return
         except UnknownNotificationError:
             self._unknown += 1
@@ -643,7 +644,7 @@ class MetaWearImu(Imu):
 
     def _log_summary(self) -> None:
         s = self.stats
-        _log.info("imu summary", samples=s.samples, delivered=s.delivered,
+        self._log.info("imu summary", samples=s.samples, delivered=s.delivered,
                   malformed=s.malformed, unknown=s.unknown, stale=s.stale,
                   queue_dropped=s.queue_dropped, links=s.links)
 

@@ -27,8 +27,6 @@ NotifyCallback = Callable[[bytes], None]
 DisconnectCallback = Callable[[], None]
 """Called once, on the event loop, when the link drops (not after ``disconnect``)."""
 
-_log = get_logger("imu.transport")
-
 
 class GattTransport(Protocol):
     """One BLE connection to one peripheral.
@@ -80,6 +78,7 @@ class BleakTransport:
         scan_timeout_s: float,
         connect_timeout_s: float,
     ) -> None:
+        self._log = get_logger("imu.transport")  # at use time: see MetaWearImu
         self._on_disconnect = on_disconnect
         self._address = address
         self._name = name
@@ -134,7 +133,7 @@ class BleakTransport:
         except BleakError as err:
             raise DeviceIOError(f"connect to {device.address} failed: {err}") from err
         self._client = client
-        _log.info("connected", address=device.address, name=device.name)
+        self._log.info("connected", address=device.address, name=device.name)
 
     def _live(self) -> BleakClient:
         if self._client is None or self._closed or not self._client.is_connected:
@@ -149,7 +148,7 @@ class BleakTransport:
         try:
             await client.disconnect()
         except (BleakError, OSError, TimeoutError) as err:
-            _log.warning("disconnect failed", error=str(err))
+            self._log.warning("disconnect failed", error=str(err))
 
     def has_service(self, uuid: str) -> bool:
         return self._live().services.get_service(uuid) is not None
