@@ -47,6 +47,9 @@ class ImuConfig(Section):
     supervision_timeout_ms: float = Field(
         6000.0, ge=100.0, le=32000.0, description="link declared lost after this silence"
     )
+    stall_timeout_s: float = Field(
+        1.0, gt=0.0, le=60.0, description="no quaternion this long = link lost, reconnect"
+    )
     reconnect_initial_s: float = Field(0.5, ge=0.0, le=60.0, description="first retry delay")
     reconnect_max_s: float = Field(10.0, ge=0.0, le=600.0, description="retry delay cap")
     reconnect_factor: float = Field(2.0, ge=1.0, le=10.0, description="delay growth per failure")

@@ -11,6 +11,7 @@ import itertools
 from collections.abc import AsyncIterator
 
 import pytest
+import structlog
 
 from laserturret.config.imu import ImuConfig
 from laserturret.devices.imu import (
@@ -79,6 +80,12 @@ async def wait_state(events: AsyncIterator[LinkEvent], state: LinkState) -> list
             if ev.state is state:
                 return seen
     raise AssertionError(f"link events ended before {state}: {seen}")
+
+
+@pytest.fixture(autouse=True)
+def fresh_logging() -> None:
+    # A CLI test may have configured structlog onto its own, now closed, stream.
+    structlog.reset_defaults()
 
 
 @pytest.fixture(autouse=True)
@@ -410,3 +417,46 @@ async def test_sim_backend_streams_in_real_time() -> None:
     assert sample.q_world_sensor == pytest.approx((0.0, 0.0, 0.0, 1.0))
     await imu.close()
     await asyncio.sleep(0)
+
+
+async def test_stalled_stream_is_treated_as_a_lost_link() -> None:
+    board, imu = make(stall_timeout_s=0.5)
+    await imu.start()
+    events = imu.link_events()
+    await run_board(board, 0.2)
+    board.data_loss_probability = 1.0  # the link stays up, the data stops
+    await run_board(board, 0.6)
+    seen = await wait_state(events, LinkState.DISCONNECTED)
+    assert "stream stalled" in seen[-1].reason
+    board.data_loss_probability = 0.0
+    await wait_state(events, LinkState.STREAMING)
+    assert board.connections == 2
+    await imu.close()
+
+
+async def test_close_during_backoff() -> None:
+    board, imu = make(reconnect_initial_s=30.0, reconnect_max_s=30.0)
+    await imu.start()
+    board.drop_link()
+    await asyncio.sleep(0)
+    states = [imu.link_state]
+    await imu.close()
+    states.append(imu.link_state)
+    assert states == [LinkState.DISCONNECTED, LinkState.CLOSED]
+    assert not board.linked
+
+
+async def test_failed_start_can_be_retried() -> None:
+    board = MetaMotionR(ScriptedMotion.still())
+    board.advertising = False
+    _, imu = make(board)
+    events = imu.link_events()
+    with pytest.raises(DeviceNotFoundError):
+        await imu.start()
+    assert imu.link_state is LinkState.DISCONNECTED
+    board.advertising = True
+    await imu.start()
+    states = [e.state for e in await wait_state(events, LinkState.STREAMING)]
+    assert states == [LinkState.CONNECTING, LinkState.DISCONNECTED, LinkState.CONNECTING,
+                      LinkState.STREAMING]
+    await imu.close()

@@ -66,6 +66,8 @@ QUEUE_LEN: Final = 64
 """Per-subscriber queue: ~1.3 s at 50 Hz; a consumer stalled longer wants fresh data."""
 STATS_LOG_PERIOD_NS: Final = 10_000_000_000
 """A throughput summary every 10 s: enough to spot drops, quiet enough for journald."""
+STALL_CHECKS_PER_TIMEOUT: Final = 4
+"""Stall checks per ``stall_timeout_s``: a stall is noticed within 1.25 timeouts."""
 CLOSE_TIMEOUT_S: Final = 3.0
 """Bound on the clean shutdown sequence; a board that does not answer is left as is."""
 
@@ -169,6 +171,7 @@ class _Link:
     streaming: bool = False
     dead: bool = False
     seq: int = 0
+    last_data_ns: int = 0
     lost: asyncio.Event = field(default_factory=asyncio.Event)
     lost_reason: str = ""
     modules: dict[int, ModuleInfo] = field(default_factory=dict)
@@ -283,7 +286,11 @@ class MetaWearImu(Imu):
     async def start(self) -> None:
         if self._state is not LinkState.DISCONNECTED or self._supervisor is not None:
             raise RuntimeError(f"start() in state {self._state.value}")
-        link = await self._connect_once()
+        try:
+            link = await self._connect_once()
+        except BaseException as err:
+            self._set_state(LinkState.DISCONNECTED, str(err))
+            raise
         self._supervisor = asyncio.create_task(self._supervise(link), name="imu-supervisor")
 
     async def close(self) -> None:
@@ -355,7 +362,7 @@ class MetaWearImu(Imu):
         current: _Link | None = link
         while True:
             if current is not None:
-                await current.lost.wait()
+                await self._watch(current)
                 reason = current.lost_reason
                 await self._drop(current)
                 self._set_state(LinkState.DISCONNECTED, reason)
@@ -369,6 +376,22 @@ class MetaWearImu(Imu):
             except DeviceError as err:
                 failures += 1
                 self._set_state(LinkState.DISCONNECTED, str(err))
+
+    async def _watch(self, link: _Link) -> None:
+        """Return when the link is lost, or declare it lost when the stream stalls.
+
+        A BLE link can stay up while notifications stop (a lost subscription, a
+        wedged BlueZ); only a fresh connection repairs that.
+        """
+        stall_s = self._config.stall_timeout_s
+        while not link.lost.is_set():
+            with contextlib.suppress(TimeoutError):
+                async with asyncio.timeout(stall_s / STALL_CHECKS_PER_TIMEOUT):
+                    await link.lost.wait()
+            silent_ns = self._clock_ns() - link.last_data_ns
+            if not link.lost.is_set() and silent_ns > stall_s * 1e9:
+                link.lost_reason = f"stream stalled: no quaternion for {silent_ns / 1e9:.2f} s"
+                self._on_lost(link)
 
     def _on_lost(self, link: _Link) -> None:
         if link.lost.is_set():
@@ -416,6 +439,7 @@ class MetaWearImu(Imu):
                 raise DeviceIOError(f"link lost while configuring: {link.lost_reason}") from err
             raise
         link.streaming = True
+        link.last_data_ns = self._clock_ns()
         self._set_state(LinkState.STREAMING, f"link {link.number}")
         return link
 
@@ -629,6 +653,7 @@ class MetaWearImu(Imu):
         if not link.streaming:
             self._stale += 1  # an earlier connection's stream, still running on the board
             return
+        link.last_data_ns = stamp_ns
         sample = OrientationSample((q.x, q.y, q.z, q.w), stamp_ns, link.seq, link.number)
         self._latest = sample
         self._samples += 1
@@ -669,6 +694,7 @@ def create_imu(
                 adapter=config.adapter,
                 scan_timeout_s=config.scan_timeout_s,
                 connect_timeout_s=config.connect_timeout_s,
+                op_timeout_s=config.reply_timeout_s,
             )
         else:
             # The device side lives in sim/; imported only when asked for, so the

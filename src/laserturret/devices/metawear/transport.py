@@ -11,19 +11,23 @@ interface, so everything above this module is the real code in tests.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Protocol
+import asyncio
+from collections.abc import Awaitable, Callable
+from typing import Protocol, TypeVar
 
 from bleak import BleakClient, BleakScanner
+from bleak.args.bluez import BlueZScannerArgs
 from bleak.backends.device import BLEDevice
 from bleak.backends.scanner import AdvertisementData
 from bleak.exc import BleakError
 
+from laserturret.devices.metawear.codec import DIS_SERVICE, METABOOT_SERVICE, METAWEAR_SERVICE
 from laserturret.errors import DeviceIOError, DeviceNotFoundError, DeviceTimeoutError
 from laserturret.log import get_logger
 
 NotifyCallback = Callable[[bytes], None]
 """Receives one notification's bytes, on the event loop; must not block."""
+T = TypeVar("T")
 DisconnectCallback = Callable[[], None]
 """Called once, on the event loop, when the link drops (not after ``disconnect``)."""
 
@@ -66,6 +70,8 @@ class BleakTransport:
 
     BlueZ may delete the device object after a disconnect (bleak#676), so every
     connect scans again: by address when one is given, else by advertised name.
+    Each GATT operation is bounded by ``op_timeout_s``; bleak errors become
+    ``DeviceIOError`` raised from the original.
     """
 
     def __init__(
@@ -77,6 +83,7 @@ class BleakTransport:
         adapter: str | None,
         scan_timeout_s: float,
         connect_timeout_s: float,
+        op_timeout_s: float,
     ) -> None:
         self._log = get_logger("imu.transport")  # at use time: see MetaWearImu
         self._on_disconnect = on_disconnect
@@ -85,15 +92,16 @@ class BleakTransport:
         self._adapter = adapter
         self._scan_timeout_s = scan_timeout_s
         self._connect_timeout_s = connect_timeout_s
+        self._op_timeout_s = op_timeout_s
         self._client: BleakClient | None = None
         self._closed = False
 
     async def _find(self) -> BLEDevice:
-        kwargs = {"bluez": {"adapter": self._adapter}} if self._adapter else {}
+        bluez: BlueZScannerArgs = {"adapter": self._adapter} if self._adapter else {}
         try:
             if self._address is not None:
                 device = await BleakScanner.find_device_by_address(
-                    self._address, timeout=self._scan_timeout_s, **kwargs  # type: ignore[arg-type]
+                    self._address, timeout=self._scan_timeout_s, bluez=bluez
                 )
             else:
 
@@ -101,12 +109,12 @@ class BleakTransport:
                     return (adv.local_name or dev.name) == self._name
 
                 device = await BleakScanner.find_device_by_filter(
-                    match, timeout=self._scan_timeout_s, **kwargs  # type: ignore[arg-type]
+                    match, timeout=self._scan_timeout_s, bluez=bluez
                 )
         except BleakError as err:
             raise DeviceIOError(f"BLE scan failed: {err}") from err
         if device is None:
-            target = self._address or f"name {self._name!r}"
+            target = self._address or f"named {self._name!r}"
             raise DeviceNotFoundError(
                 f"no MetaWear board {target} advertising within {self._scan_timeout_s} s"
             )
@@ -123,6 +131,8 @@ class BleakTransport:
         client = BleakClient(
             device,
             self._lost,
+            # Only what the client uses: less service discovery on every connect.
+            services=[METAWEAR_SERVICE, DIS_SERVICE, METABOOT_SERVICE],
             timeout=self._connect_timeout_s,
             bluez={"adapter": self._adapter} if self._adapter else {},
         )
@@ -140,6 +150,15 @@ class BleakTransport:
             raise DeviceIOError("BLE link is down")
         return self._client
 
+    async def _op(self, what: str, op: Awaitable[T]) -> T:
+        try:
+            async with asyncio.timeout(self._op_timeout_s):
+                return await op
+        except TimeoutError as err:
+            raise DeviceTimeoutError(f"{what}: no answer within {self._op_timeout_s} s") from err
+        except BleakError as err:
+            raise DeviceIOError(f"{what} failed: {err}") from err
+
     async def disconnect(self) -> None:
         self._closed = True
         client, self._client = self._client, None
@@ -154,36 +173,29 @@ class BleakTransport:
         return self._live().services.get_service(uuid) is not None
 
     async def read(self, uuid: str) -> bytes:
-        try:
-            return bytes(await self._live().read_gatt_char(uuid))
-        except BleakError as err:
-            raise DeviceIOError(f"read {uuid} failed: {err}") from err
+        return bytes(await self._op(f"read {uuid}", self._live().read_gatt_char(uuid)))
 
     async def write(self, uuid: str, data: bytes, *, response: bool) -> None:
         # response= is always explicit: bleak's default would pick write-with-response
         # for the command characteristic and double every round trip.
-        try:
-            await self._live().write_gatt_char(uuid, data, response=response)
-        except BleakError as err:
-            raise DeviceIOError(f"write {data.hex(' ')} failed: {err}") from err
+        await self._op(
+            f"write {data.hex(' ')}", self._live().write_gatt_char(uuid, data, response=response)
+        )
 
     async def start_notify(self, uuid: str, callback: NotifyCallback) -> None:
         def deliver(_char: object, data: bytearray) -> None:
-            if not self._closed:
+            if not self._closed:  # a dropped transport delivers nothing (bleak#2002)
                 callback(bytes(data))
 
-        try:
-            # StartNotify, not AcquireNotify: a board that is still streaming from an
-            # earlier connection notifies before the CCCD write completes (bleak#1885).
-            await self._live().start_notify(uuid, deliver, bluez={"use_start_notify": True})
-        except BleakError as err:
-            raise DeviceIOError(f"start_notify {uuid} failed: {err}") from err
+        # StartNotify, not AcquireNotify: a board that is still streaming from an
+        # earlier connection notifies before the CCCD write completes (bleak#1885).
+        await self._op(
+            f"start_notify {uuid}",
+            self._live().start_notify(uuid, deliver, bluez={"use_start_notify": True}),
+        )
 
     async def stop_notify(self, uuid: str) -> None:
-        try:
-            await self._live().stop_notify(uuid)
-        except BleakError as err:
-            raise DeviceIOError(f"stop_notify {uuid} failed: {err}") from err
+        await self._op(f"stop_notify {uuid}", self._live().stop_notify(uuid))
 
 
 def bleak_transport_factory(
@@ -193,6 +205,7 @@ def bleak_transport_factory(
     adapter: str | None,
     scan_timeout_s: float,
     connect_timeout_s: float,
+    op_timeout_s: float,
 ) -> TransportFactory:
     """A factory of :class:`BleakTransport` objects with these settings."""
 
@@ -204,6 +217,7 @@ def bleak_transport_factory(
             adapter=adapter,
             scan_timeout_s=scan_timeout_s,
             connect_timeout_s=connect_timeout_s,
+            op_timeout_s=op_timeout_s,
         )
 
     return make
