@@ -376,6 +376,10 @@ class MetaWearImu(Imu):
             except DeviceError as err:
                 failures += 1
                 self._set_state(LinkState.DISCONNECTED, str(err))
+            except Exception as err:  # a bug must not end reconnecting for good
+                failures += 1
+                self._log.exception("unexpected error while connecting")
+                self._set_state(LinkState.DISCONNECTED, f"unexpected: {err!r}")
 
     async def _watch(self, link: _Link) -> None:
         """Return when the link is lost, or declare it lost when the stream stalls.
@@ -426,6 +430,8 @@ class MetaWearImu(Imu):
                     "the board is in bootloader (MetaBoot) mode: only a firmware update is "
                     "possible; flash it with the vendor app, then retry"
                 )
+            if not transport.has_service(codec.METAWEAR_SERVICE):
+                raise DeviceInitError("the device has no MetaWear service: not a MetaWear board")
             self._device_info = await self._check_identity(transport)
             await transport.start_notify(
                 codec.NOTIFY_CHAR, functools.partial(self._on_notify, link)
