@@ -17,7 +17,8 @@ Time is the board's own (``t_s``), moved by :meth:`MetaMotionR.advance`; tests d
 it explicitly. ``realtime=True`` makes the board follow the loop clock while a link
 is up (the ``sim`` backend and the benchmark).
 
-Fault hooks: :meth:`MetaMotionR.drop_link`, ``advertising = False`` (out of range),
+Fault hooks: :meth:`MetaMotionR.drop_link`, ``drop_link_after_writes`` (mid-setup),
+``advertising = False`` (out of range),
 ``data_delay_s``, :meth:`MetaMotionR.drop_next_data`, ``data_loss_probability``,
 :meth:`MetaMotionR.send_raw` (a malformed notification).
 """
@@ -302,6 +303,8 @@ class MetaMotionR:
         """Fault hook: sensor data (quaternion, button) leaves this much later."""
         self.data_loss_probability = 0.0
         """Fault hook: each sensor-data notification is lost with this probability."""
+        self.drop_link_after_writes: int | None = None
+        """Fault hook: lose the link right after this many more command writes."""
         self.state = BoardState()
         self.t_s = 0.0
         self.button_pressed = False
@@ -524,6 +527,11 @@ class MetaMotionR:
         if len(data) > codec.MAX_PACKET_LEN or response != (data[0] == Module.MACRO):
             self.write_rule_violations.append(data)
         self._execute(data, reply=True)
+        if self.drop_link_after_writes is not None:
+            self.drop_link_after_writes -= 1
+            if self.drop_link_after_writes <= 0:
+                self.drop_link_after_writes = None
+                self.drop_link()
 
     def _reply(self, data: bytes, reply: bool) -> None:
         if reply:

@@ -460,3 +460,17 @@ async def test_failed_start_can_be_retried() -> None:
     assert states == [LinkState.CONNECTING, LinkState.DISCONNECTED, LinkState.CONNECTING,
                       LinkState.STREAMING]
     await imu.close()
+
+
+async def test_link_lost_while_configuring_is_retried() -> None:
+    board, imu = make()
+    await imu.start()
+    events = imu.link_events()
+    board.drop_link_after_writes = 30  # the next connection dies during its setup
+    board.drop_link()
+    seen = await wait_state(events, LinkState.STREAMING)
+    reasons = [e.reason for e in seen if e.state is LinkState.DISCONNECTED]
+    assert reasons == ["link lost", "link lost while configuring: link lost"]
+    assert board.connections == 3 and board.streaming
+    await imu.close()
+    assert board.idle
