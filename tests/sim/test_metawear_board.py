@@ -185,9 +185,10 @@ async def test_wrong_write_mode_and_unknown_commands_are_flagged(board: MetaMoti
     await host.transport.write(codec.COMMAND_CHAR, H("0f 08"), response=False)
     await host.transport.write(codec.COMMAND_CHAR, H("19 01 01"), response=True)
     await host.transport.write(codec.COMMAND_CHAR, bytes(21), response=False)
+    await host.transport.write(codec.COMMAND_CHAR, b"", response=False)
     await host.send(H("19 3f"), H("0f 08"))
-    assert board.write_rule_violations == [H("0f 08"), H("19 01 01"), bytes(21)]
-    assert H("19 3f") in board.unknown_writes
+    assert board.write_rule_violations == [H("0f 08"), H("19 01 01"), bytes(21), b""]
+    assert H("19 3f") in board.unknown_writes and b"" in board.unknown_writes
 
 
 async def test_one_central_at_a_time_and_out_of_range(board: MetaMotionR) -> None:

@@ -524,7 +524,11 @@ class MetaMotionR:
 
     def _on_write(self, data: bytes, response: bool) -> None:
         self.writes.append(data)
-        if len(data) > codec.MAX_PACKET_LEN or response != (data[0] == Module.MACRO):
+        if (
+            not data
+            or len(data) > codec.MAX_PACKET_LEN
+            or response != (data[0] == Module.MACRO)
+        ):
             self.write_rule_violations.append(data)
         self._execute(data, reply=True)
         if self.drop_link_after_writes is not None:

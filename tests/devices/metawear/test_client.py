@@ -12,6 +12,8 @@ from collections.abc import AsyncIterator
 
 import pytest
 import structlog
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from laserturret.config.imu import ImuConfig
 from laserturret.devices.imu import (
@@ -474,3 +476,52 @@ async def test_link_lost_while_configuring_is_retried() -> None:
     assert board.connections == 3 and board.streaming
     await imu.close()
     assert board.idle
+
+
+fault_ops = st.lists(
+    st.one_of(
+        st.tuples(st.just("advance"), st.floats(0.0, 0.3)),
+        st.tuples(st.just("raw"), st.binary(max_size=20)),
+        st.tuples(st.just("drop"), st.none()),
+        st.tuples(st.just("button"), st.booleans()),
+        st.tuples(st.just("loss"), st.floats(0.0, 1.0)),
+    ),
+    max_size=12,
+)
+
+
+@settings(max_examples=25, deadline=None)
+@given(fault_ops)
+def test_any_fault_sequence_heals_and_shuts_down_clean(ops: list[tuple[str, object]]) -> None:
+    async def scenario() -> None:
+        board, imu = make()
+        await imu.start()
+        for op, arg in ops:
+            if op == "advance":
+                assert isinstance(arg, float)
+                await run_board(board, round(arg, 2))
+            elif op == "raw":
+                assert isinstance(arg, bytes)
+                board.send_raw(arg)
+            elif op == "drop":
+                board.drop_link()
+            elif op == "button" and arg:
+                board.press_button()
+            elif op == "button":
+                board.release_button()
+            else:
+                assert isinstance(arg, float)
+                board.data_loss_probability = arg
+            await asyncio.sleep(0)
+        board.data_loss_probability = 0.0
+        async with asyncio.timeout(WAIT_S):
+            while imu.link_state is not LinkState.STREAMING:
+                await asyncio.sleep(0.001)
+        samples = Collector(imu)
+        await run_board(board, 0.2)
+        await imu.close()
+        got = await samples.finish()
+        assert len(got) == 10 and len({s.link for s in got}) == 1
+        assert board.idle and not board.linked
+
+    asyncio.run(scenario())
