@@ -36,12 +36,11 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Final, Protocol
 
+from laserturret.devices.imu import Quat
 from laserturret.devices.metawear import codec
 from laserturret.devices.metawear.codec import FusionMode, Module
 from laserturret.devices.metawear.transport import DisconnectCallback, NotifyCallback
 from laserturret.errors import DeviceIOError, DeviceNotFoundError
-
-Quat = tuple[float, float, float, float]
 
 FUSION_PERIOD_S: Final = 1.0 / codec.FUSION_RATE_HZ
 """The Bosch filter's fixed output period."""

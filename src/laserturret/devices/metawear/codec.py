@@ -4,7 +4,8 @@ Every command is ``[module, register, payload...]`` written to the command
 characteristic; every reply and every sensor sample arrives as a notification
 ``[module, register, payload...]`` on the notify characteristic. Bit 7 of the
 register marks a one-shot read and its reply. Little-endian throughout. The byte
-values follow ``/work/shared/reference/protocol-metawear.md`` (section numbers below).
+values follow the project's MetaWear protocol reference note
+(``protocol-metawear.md``; section numbers below).
 
 Quaternions go on the wire as (w, x, y, z) float32; this module converts them to the
 project's (x, y, z, w) at the edge.
