@@ -19,7 +19,7 @@ def test_json_lines_when_not_a_terminal() -> None:
     get_logger("test").info("servo_started", servo_id=1)
     record = json.loads(out.getvalue().strip())
     assert record["event"] == "servo_started"
-    assert record["servo_id"] == 1 and record["logger"] == "test" and record["level"] == "info"
+    assert record["servo_id"] == 1 and record["component"] == "test" and record["level"] == "info"
 
 
 def test_console_on_a_terminal() -> None:
@@ -38,3 +38,11 @@ def test_level_filters() -> None:
     get_logger("test").error("shown")
     lines = out.getvalue().strip().splitlines()
     assert [json.loads(x)["event"] for x in lines] == ["shown"]
+
+
+def test_logger_created_before_configuration_follows_it() -> None:
+    early = get_logger("early")
+    out = io.StringIO()
+    configure_logging("json", "info", stream=out)
+    early.info("late_config")
+    assert json.loads(out.getvalue())["event"] == "late_config"

@@ -36,6 +36,12 @@ def configure_logging(
         renderer = structlog.dev.ConsoleRenderer(colors=out.isatty())
     else:
         renderer = structlog.processors.JSONRenderer()
+
+    def logger_factory(*_args: object) -> structlog.PrintLogger:
+        # Look the default stream up per logger, not once: standard error may be
+        # replaced after configuration (test capture, a daemon re-opening it).
+        return structlog.PrintLogger(file=stream if stream is not None else sys.stderr)
+
     structlog.configure(
         processors=[
             structlog.contextvars.merge_contextvars,
@@ -48,12 +54,16 @@ def configure_logging(
         wrapper_class=structlog.make_filtering_bound_logger(
             logging.getLevelNamesMapping()[level.upper()]
         ),
-        logger_factory=structlog.PrintLoggerFactory(file=out),
+        logger_factory=logger_factory,
         cache_logger_on_first_use=False,
     )
 
 
 def get_logger(name: str) -> structlog.typing.FilteringBoundLogger:
-    """A logger bound to a component name (``logger=name`` in every line)."""
-    logger: structlog.typing.FilteringBoundLogger = structlog.get_logger().bind(logger=name)
+    """A logger bound to a component name (``component=name`` in every line).
+
+    Safe to create at import time: it follows the configuration that is current when
+    it logs, not when it was created.
+    """
+    logger: structlog.typing.FilteringBoundLogger = structlog.get_logger(component=name)
     return logger
