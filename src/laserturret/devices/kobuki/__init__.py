@@ -1,0 +1,1 @@
+"""The Kobuki (TurtleBot2) base: serial codec, odometry, asyncio driver, controllers."""

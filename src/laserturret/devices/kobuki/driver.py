@@ -1,0 +1,605 @@
+"""The Kobuki driver: asyncio over ``serial_asyncio_fast`` at 115200 8N1.
+
+Implements :class:`~laserturret.devices.mobile_base.MobileBase`. Start-up follows the
+official driver: open the port, wait for a valid feedback packet (the base streams at
+50 Hz from power-on and is only talked to once it has been heard), repeat Request
+Extra (hardware, firmware, UDID) and Get Controller Gain until the answers are in, and
+refuse a firmware major version other than 1.
+
+Like the official driver it answers every feedback packet with the Base Control in
+force, unless :meth:`KobukiDriver.command_velocity` already sent one since the last
+packet (a new command goes out at once, not at the next packet, to keep latency low).
+Everything runs in the protocol callback on the event loop: no thread, no blocking.
+
+Safety lives here: a bumper, cliff or wheel drop in a packet sends a stop in the same
+callback and latches; the command watchdog (``watchdog_s``, checked on every packet
+and by the supervisor) replaces a stale command with zero; close, a lost port, a
+feedback timeout and any exception in packet handling send a stop (when the port is
+still there) and zero the command, so nothing resumes by itself after a reconnect.
+A lost port is reopened with exponential backoff.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import enum
+import math
+import time
+
+import serial
+import serial_asyncio_fast
+
+from laserturret.config.mobile_base import MobileBaseConfig
+from laserturret.devices.kobuki.codec import (
+    BaseControl,
+    BasicSensorData,
+    ControllerInfo,
+    ExtraRequest,
+    Feedback,
+    FirmwareVersion,
+    GetControllerGain,
+    HardwareVersion,
+    InertialSensor,
+    PacketFinder,
+    RequestExtra,
+    SoundSequenceCommand,
+    Udid,
+    decode_feedback,
+    encode_packet,
+)
+from laserturret.devices.kobuki.odometry import WHEELBASE_M, KobukiOdometry
+from laserturret.devices.mobile_base import (
+    SAFETY_CLEAR,
+    BaseSensors,
+    BaseSound,
+    Bumper,
+    Cliff,
+    Clock,
+    Odometry,
+    SafetyState,
+    WheelDrop,
+)
+from laserturret.errors import (
+    DeviceInitError,
+    DeviceIOError,
+    DeviceNotFoundError,
+    DeviceTimeoutError,
+    LimitError,
+    SafetyError,
+)
+from laserturret.log import get_logger
+
+_log = get_logger("kobuki")
+
+BAUDRATE = 115200
+#: Opening a tty takes milliseconds; longer means a hung adapter.
+OPEN_TIMEOUT_S = 2.0
+#: The base streams every 20 ms from power-on: 50 silent periods mean it is off.
+FIRST_PACKET_TIMEOUT_S = 1.0
+#: Versions and UDID arrive in the packet after the request; allow for lost requests.
+IDENTIFY_TIMEOUT_S = 2.0
+#: Re-send Request Extra this often until answered (the official driver repeats it).
+IDENTIFY_RETRY_S = 0.1
+#: 25 missing packets: the link is dead even if the port is still open.
+FEEDBACK_TIMEOUT_S = 0.5
+#: How often the supervisor checks feedback age and the watchdog between packets.
+SUPERVISE_PERIOD_S = 0.05
+#: Reconnect backoff: first retry soon (a USB glitch), then back off to spare the CPU.
+RECONNECT_MIN_S = 0.1
+RECONNECT_MAX_S = 2.0
+#: Closing the transport closes the serial port in an executor; wait this long for it.
+CLOSE_TIMEOUT_S = 1.0
+#: The only firmware major version the official driver (and this one) runs.
+SUPPORTED_FIRMWARE_MAJOR = 1
+#: Below these |v| and |omega| the official driver treats a component as zero.
+EPS_V_MPS = 1e-4
+EPS_OMEGA_RADPS = 1e-4
+STOP = BaseControl(0, 0)
+
+
+class LinkState(enum.Enum):
+    """The driver's connection state machine."""
+
+    CLOSED = "closed"
+    STARTING = "starting"
+    RUNNING = "running"
+    RECONNECTING = "reconnecting"
+
+
+def _int16(x: float) -> int:
+    # Saturate, then truncate toward zero as the official driver's C cast does.
+    return int(max(-32768.0, min(32767.0, x)))
+
+
+def velocity_to_base_control(v_mps: float, omega_radps: float) -> BaseControl:
+    """(v, omega) to Base Control (speed of the outer wheel [mm/s], radius [mm]).
+
+    Reference section 4.1: radius 0 for straight motion, +1 (with a signed speed) for a
+    spin in place, otherwise speed = (radius +- b/2) * omega.
+    """
+    if abs(omega_radps) < EPS_OMEGA_RADPS:
+        return BaseControl(_int16(1000.0 * v_mps), 0)
+    radius_mm = 1000.0 * v_mps / omega_radps
+    half_b_mm = 500.0 * WHEELBASE_M
+    if abs(v_mps) < EPS_V_MPS or abs(radius_mm) <= 1.0:
+        return BaseControl(_int16(half_b_mm * omega_radps), 1)
+    if radius_mm > 0:
+        speed = (radius_mm + half_b_mm) * omega_radps
+    else:
+        speed = (radius_mm - half_b_mm) * omega_radps
+    return BaseControl(_int16(speed), _int16(radius_mm))
+
+
+class _Link(asyncio.Protocol):
+    """Bytes from the port into the driver; the port's loss back to it."""
+
+    def __init__(self, driver: KobukiDriver) -> None:
+        self._driver = driver
+        self.finder = PacketFinder()
+        self.closed: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+
+    def data_received(self, data: bytes) -> None:
+        for payload in self.finder.feed(data):
+            self._driver._on_payload(payload)
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        if not self.closed.done():
+            self.closed.set_result(None)
+        self._driver._on_link_lost(self, exc)
+
+
+class KobukiDriver:
+    """The Kobuki base over a serial port (see the module docstring).
+
+    Args:
+        config: limits, watchdog and heading source.
+        port: serial device (``/dev/kobuki``, a pty path).
+        clock: time source for stamps and the watchdog; tests inject the simulator's.
+    """
+
+    def __init__(
+        self, config: MobileBaseConfig, port: str, *, clock: Clock = time.monotonic_ns
+    ) -> None:
+        self._cfg = config
+        self.port = port
+        self._clock = clock
+        self._state = LinkState.CLOSED
+        self._transport: asyncio.Transport | None = None
+        self._link: _Link | None = None
+        self._supervisor: asyncio.Task[None] | None = None
+        self._odo = KobukiOdometry(use_gyro_heading=config.use_gyro_heading)
+        self._sensors: BaseSensors | None = None
+        self._safety = SAFETY_CLEAR
+        self._reverse_bumper = Bumper(0)
+        self._cmd = STOP
+        self._cmd_ns = 0
+        self._commanded = False
+        self._watchdog_ns = round(config.watchdog_s * 1e9)
+        self._odo_future: asyncio.Future[Odometry] | None = None
+        self._fed = asyncio.Event()
+        self._last_feedback_s = 0.0
+        self.hardware_version: HardwareVersion | None = None
+        self.firmware_version: FirmwareVersion | None = None
+        self.udid: Udid | None = None
+        self.controller_info: ControllerInfo | None = None
+        #: The latest of every other feedback sub-payload, by type (cliff ADC, gyro...).
+        self.latest: dict[type[Feedback], Feedback] = {}
+        self.packets = 0
+        self.skipped_sub_payloads = 0
+        self.reconnects = 0
+        self.watchdog_stops = 0
+        self._finder_totals = [0, 0, 0]
+
+    # --- MobileBase: state -------------------------------------------------------------
+
+    @property
+    def state(self) -> LinkState:
+        """Where the connection state machine is."""
+        return self._state
+
+    @property
+    def connected(self) -> bool:
+        """True while running on an open port."""
+        return self._state is LinkState.RUNNING
+
+    @property
+    def odometry(self) -> Odometry | None:
+        """The latest odometry in ``odom``."""
+        return self._odo.odometry
+
+    @property
+    def sensors(self) -> BaseSensors | None:
+        """The latest contact, floor and power state."""
+        return self._sensors
+
+    @property
+    def safety(self) -> SafetyState:
+        """The safety latch."""
+        return self._safety
+
+    @property
+    def command(self) -> BaseControl:
+        """The Base Control in force."""
+        return self._cmd
+
+    @property
+    def framing_errors(self) -> dict[str, int]:
+        """Packet finder counters summed over every connection so far."""
+        junk, bad, trunc = self._finder_totals
+        if self._link is not None:
+            f = self._link.finder
+            junk, bad, trunc = junk + f.junk_bytes, bad + f.bad_checksum, trunc + f.truncated
+        return {"junk_bytes": junk, "bad_checksum": bad, "truncated": trunc}
+
+    # --- MobileBase: lifecycle ---------------------------------------------------------
+
+    async def start(self) -> None:
+        """Open the port, identify the base, start supervising.
+
+        Raises:
+            DeviceNotFoundError: the port cannot be opened.
+            DeviceTimeoutError: no valid packet, or no answer to the version requests.
+            DeviceInitError: unsupported firmware major version.
+        """
+        if self._state is not LinkState.CLOSED:
+            raise DeviceInitError(f"kobuki on {self.port}: already started")
+        self._set_state(LinkState.STARTING)
+        try:
+            await self._open()
+            await self._identify()
+        except BaseException:
+            await self._drop_transport()
+            self._set_state(LinkState.CLOSED)
+            raise
+        self._cmd = STOP
+        self._cmd_ns = self._clock()
+        self._send(STOP)
+        self._set_state(LinkState.RUNNING)
+        self._supervisor = asyncio.get_running_loop().create_task(
+            self._supervise(), name="kobuki-supervisor"
+        )
+
+    async def close(self) -> None:
+        """Send a stop, close the port, end the supervisor. Idempotent."""
+        if self._state is LinkState.CLOSED:
+            return
+        self._set_state(LinkState.CLOSED)
+        if self._supervisor is not None:
+            self._supervisor.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._supervisor
+            self._supervisor = None
+        self._cmd = STOP
+        self._send(STOP)
+        await self._drop_transport()
+        self._fail_waiters(DeviceIOError(f"kobuki on {self.port}: closed"))
+
+    # --- MobileBase: commands ----------------------------------------------------------
+
+    def command_velocity(self, v_mps: float, omega_radps: float) -> None:
+        """Set (v, omega), saturated to ``max_speed_mps`` / ``max_omega_radps``; sent now.
+
+        Raises:
+            LimitError, SafetyError, DeviceIOError: see :class:`MobileBase`.
+        """
+        if not (math.isfinite(v_mps) and math.isfinite(omega_radps)):
+            raise LimitError(f"velocity command must be finite, got ({v_mps}, {omega_radps})")
+        if self._state is not LinkState.RUNNING:
+            raise DeviceIOError(f"kobuki on {self.port}: link is {self._state.value}")
+        safety = self._safety
+        if safety.latched:
+            raise SafetyError(f"kobuki safety latch set ({_describe(safety)}); clear it first")
+        if safety.reverse_only and v_mps > 0.0:
+            raise SafetyError("kobuki bumper still pressed: only reversing is allowed")
+        vmax = self._cfg.max_speed_mps
+        wmax = self._cfg.max_omega_radps
+        cmd = velocity_to_base_control(
+            max(-vmax, min(vmax, v_mps)), max(-wmax, min(wmax, omega_radps))
+        )
+        self._cmd = cmd
+        self._cmd_ns = self._clock()
+        self._commanded = True
+        self._send(cmd)
+
+    def reset_odometry(self) -> None:
+        """Make the current pose the ``odom`` origin; the gyro offset is re-captured."""
+        self._odo.reset()
+
+    def play_sound(self, sound: BaseSound) -> None:
+        """Play a built-in sound sequence.
+
+        Raises:
+            DeviceIOError: the link is down.
+        """
+        if self._state is not LinkState.RUNNING:
+            raise DeviceIOError(f"kobuki on {self.port}: link is {self._state.value}")
+        self._send(SoundSequenceCommand(int(sound)))
+
+    def clear_safety(self) -> None:
+        """Release the latch; with a bumper still pressed only reversing is allowed.
+
+        Raises:
+            SafetyError: a cliff or a wheel drop is still present.
+        """
+        if not self._safety.latched:
+            return
+        s = self._sensors
+        if s is not None and (s.cliff or s.wheel_drop):
+            raise SafetyError(f"kobuki cannot clear safety: {_describe(self._safety)} present")
+        bump = s.bumper if s is not None else Bumper(0)
+        self._reverse_bumper = bump
+        self._safety = SafetyState(False, bump, Cliff(0), WheelDrop(0), self._clock(),
+                                   reverse_only=bool(bump))
+        _log.info("kobuki safety cleared", reverse_only=bool(bump))
+
+    async def next_odometry(self) -> Odometry:
+        """Wait for the next odometry update.
+
+        Raises:
+            DeviceTimeoutError: none within the feedback timeout.
+            DeviceIOError: the driver is closed or the link was lost meanwhile.
+        """
+        if self._state is LinkState.CLOSED:
+            raise DeviceIOError(f"kobuki on {self.port}: closed")
+        if self._odo_future is None or self._odo_future.done():
+            self._odo_future = asyncio.get_running_loop().create_future()
+        try:
+            async with asyncio.timeout(FEEDBACK_TIMEOUT_S):
+                return await asyncio.shield(self._odo_future)
+        except TimeoutError as err:
+            raise DeviceTimeoutError(f"kobuki on {self.port}: no odometry in time") from err
+
+    # --- packets -----------------------------------------------------------------------
+
+    def _on_payload(self, payload: bytes) -> None:
+        try:
+            self._handle(payload)
+        except Exception:
+            # Never let a bad packet kill the link, but never keep driving on it either.
+            _log.exception("kobuki packet handling failed; stopping")
+            self._cmd = STOP
+            self._send(STOP)
+
+    def _handle(self, payload: bytes) -> None:
+        decoded = decode_feedback(payload)
+        self.skipped_sub_payloads += decoded.skipped
+        basic: BasicSensorData | None = None
+        inertial: InertialSensor | None = None
+        for item in decoded.items:
+            if isinstance(item, BasicSensorData):
+                basic = item
+            elif isinstance(item, InertialSensor):
+                inertial = item
+            elif isinstance(item, HardwareVersion):
+                self.hardware_version = item
+            elif isinstance(item, FirmwareVersion):
+                self.firmware_version = item
+            elif isinstance(item, Udid):
+                self.udid = item
+            elif isinstance(item, ControllerInfo):
+                self.controller_info = item
+            else:
+                self.latest[type(item)] = item
+        self.packets += 1
+        self._last_feedback_s = asyncio.get_running_loop().time()
+        self._fed.set()
+        if basic is None:
+            return
+        now = self._clock()
+        if inertial is not None:
+            self.latest[InertialSensor] = inertial
+        self._sensors = BaseSensors(
+            now, Bumper(basic.bumper), Cliff(basic.cliff), WheelDrop(basic.wheel_drop),
+            basic.buttons, basic.battery_dv / 10.0, basic.charger, basic.overcurrent,
+        )
+        odo = self._odo.update(basic, inertial, now)
+        fut = self._odo_future
+        if fut is not None and not fut.done():
+            fut.set_result(odo)
+        if self._state is not LinkState.RUNNING:
+            return
+        commanded, self._commanded = self._commanded, False
+        if self._check_safety(self._sensors) or self._check_watchdog(now):
+            return
+        if not commanded:
+            self._send(self._cmd)
+
+    def _check_safety(self, s: BaseSensors) -> bool:
+        """Latch and stop on a new contact/floor event; True if a stop was just sent."""
+        safety = self._safety
+        if safety.reverse_only and not s.bumper:
+            self._safety = SafetyState(False, Bumper(0), Cliff(0), WheelDrop(0), s.stamp_ns)
+            self._reverse_bumper = Bumper(0)
+        if safety.latched:
+            return False
+        new_bump = s.bumper & ~self._reverse_bumper
+        if not (new_bump or s.cliff or s.wheel_drop):
+            return False
+        self._safety = SafetyState(True, s.bumper, s.cliff, s.wheel_drop, s.stamp_ns)
+        self._cmd = STOP
+        self._send(STOP)
+        _log.warning("kobuki safety stop", cause=_describe(self._safety))
+        return True
+
+    def _check_watchdog(self, now_ns: int) -> bool:
+        """Zero a stale command; True if a stop was just sent."""
+        if self._cmd == STOP or now_ns - self._cmd_ns <= self._watchdog_ns:
+            return False
+        self._cmd = STOP
+        self._send(STOP)
+        self.watchdog_stops += 1
+        _log.warning("kobuki command watchdog: stopping", watchdog_s=self._cfg.watchdog_s)
+        return True
+
+    def _send(self, *items: BaseControl | RequestExtra | GetControllerGain
+              | SoundSequenceCommand) -> None:
+        t = self._transport
+        if t is None or t.is_closing():
+            return
+        t.write(encode_packet(*items))
+
+    # --- connection --------------------------------------------------------------------
+
+    def _set_state(self, state: LinkState) -> None:
+        if state is not self._state:
+            _log.info("kobuki link", port=self.port, old=self._state.value, new=state.value)
+            self._state = state
+
+    async def _open(self) -> None:
+        """Open the port and wait for the first valid packet."""
+        loop = asyncio.get_running_loop()
+        try:
+            async with asyncio.timeout(OPEN_TIMEOUT_S):
+                transport, link = await serial_asyncio_fast.create_serial_connection(
+                    loop, lambda: _Link(self), url=self.port, baudrate=BAUDRATE,
+                    bytesize=serial.EIGHTBITS, parity=serial.PARITY_NONE,
+                    stopbits=serial.STOPBITS_ONE, xonxoff=False, rtscts=False,
+                )
+        except (serial.SerialException, OSError) as err:
+            raise DeviceNotFoundError(f"kobuki: cannot open {self.port}: {err}") from err
+        except TimeoutError as err:
+            raise DeviceTimeoutError(f"kobuki: opening {self.port} hung") from err
+        self._transport = transport
+        assert isinstance(link, _Link)
+        self._link = link
+        self._fed.clear()
+        try:
+            async with asyncio.timeout(FIRST_PACKET_TIMEOUT_S):
+                await self._fed.wait()
+        except TimeoutError as err:
+            raise DeviceTimeoutError(
+                f"kobuki on {self.port}: no valid packet within {FIRST_PACKET_TIMEOUT_S} s"
+            ) from err
+
+    async def _identify(self) -> None:
+        """Request versions, UDID and gains until answered; check the firmware."""
+
+        def missing() -> int:
+            flags = 0
+            if self.hardware_version is None:
+                flags |= ExtraRequest.HARDWARE_VERSION
+            if self.firmware_version is None:
+                flags |= ExtraRequest.FIRMWARE_VERSION
+            if self.udid is None:
+                flags |= ExtraRequest.UDID
+            return flags
+
+        def wants_gains() -> bool:
+            fw = self.firmware_version
+            # Gain get/set needs firmware 1.2 or later.
+            return (fw is not None and fw.major == SUPPORTED_FIRMWARE_MAJOR
+                    and fw.minor >= 2 and self.controller_info is None)
+
+        try:
+            async with asyncio.timeout(IDENTIFY_TIMEOUT_S):
+                while True:
+                    fw = self.firmware_version
+                    if fw is not None and fw.major != SUPPORTED_FIRMWARE_MAJOR:
+                        raise DeviceInitError(
+                            f"kobuki on {self.port}: firmware {fw} is not supported "
+                            f"(need major version {SUPPORTED_FIRMWARE_MAJOR}, e.g. 1.2.0)"
+                        )
+                    flags = missing()
+                    if not flags and not wants_gains():
+                        break
+                    if flags:
+                        self._send(RequestExtra(flags))
+                    if wants_gains():
+                        self._send(GetControllerGain())
+                    # The answer comes in the packet after the one already on its way.
+                    with contextlib.suppress(TimeoutError):
+                        async with asyncio.timeout(IDENTIFY_RETRY_S):
+                            for _ in range(2):
+                                self._fed.clear()
+                                await self._fed.wait()
+        except TimeoutError as err:
+            raise DeviceTimeoutError(
+                f"kobuki on {self.port}: no answer to the version/UDID requests"
+            ) from err
+        _log.info("kobuki identified", port=self.port, hardware=str(self.hardware_version),
+                  firmware=str(self.firmware_version), udid=str(self.udid))
+
+    async def _drop_transport(self) -> None:
+        t, link = self._transport, self._link
+        self._transport = None
+        if link is not None:
+            f = link.finder
+            self._finder_totals[0] += f.junk_bytes
+            self._finder_totals[1] += f.bad_checksum
+            self._finder_totals[2] += f.truncated
+            self._link = None
+        if t is not None:
+            t.close()
+        if link is not None:
+            with contextlib.suppress(TimeoutError):
+                async with asyncio.timeout(CLOSE_TIMEOUT_S):
+                    await link.closed
+
+    def _on_link_lost(self, link: _Link, exc: Exception | None) -> None:
+        if link is not self._link or self._state is not LinkState.RUNNING:
+            return
+        _log.warning("kobuki port lost", port=self.port, error=str(exc))
+        self._lose_link()
+
+    def _lose_link(self) -> None:
+        # Stop (if the port still takes bytes) and zero the command so that nothing
+        # resumes by itself when the link comes back.
+        self._cmd = STOP
+        self._send(STOP)
+        self._set_state(LinkState.RECONNECTING)
+        self._fail_waiters(DeviceIOError(f"kobuki on {self.port}: link lost"))
+
+    def _fail_waiters(self, err: Exception) -> None:
+        fut = self._odo_future
+        if fut is not None and not fut.done():
+            fut.set_exception(err)
+            # Nobody may be waiting: do not let asyncio warn about it.
+            fut.exception()
+        self._odo_future = None
+
+    async def _supervise(self) -> None:
+        loop = asyncio.get_running_loop()
+        try:
+            while True:
+                await asyncio.sleep(SUPERVISE_PERIOD_S)
+                if self._state is LinkState.RUNNING:
+                    if loop.time() - self._last_feedback_s > FEEDBACK_TIMEOUT_S:
+                        _log.warning("kobuki feedback timeout", port=self.port,
+                                     timeout_s=FEEDBACK_TIMEOUT_S)
+                        self._lose_link()
+                    else:
+                        self._check_watchdog(self._clock())
+                if self._state is LinkState.RECONNECTING:
+                    await self._reconnect()
+        except BaseException:
+            self._cmd = STOP
+            self._send(STOP)
+            raise
+
+    async def _reconnect(self) -> None:
+        await self._drop_transport()
+        delay = RECONNECT_MIN_S
+        attempts = 0
+        while True:
+            attempts += 1
+            try:
+                await self._open()
+                break
+            except (DeviceNotFoundError, DeviceTimeoutError):
+                await self._drop_transport()
+            await asyncio.sleep(delay)
+            delay = min(2.0 * delay, RECONNECT_MAX_S)
+        self.reconnects += 1
+        self._cmd = STOP
+        self._cmd_ns = self._clock()
+        self._send(STOP)
+        self._set_state(LinkState.RUNNING)
+        _log.info("kobuki reconnected", port=self.port, attempts=attempts)
+
+
+def _describe(s: SafetyState) -> str:
+    parts = [f"{name} {flag!r}" for name, flag in
+             (("bumper", s.bumper), ("cliff", s.cliff), ("wheel drop", s.wheel_drop)) if flag]
+    return ", ".join(parts) or "nothing"
+

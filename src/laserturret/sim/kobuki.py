@@ -1,0 +1,430 @@
+"""A byte-level Kobuki on a pseudo-terminal.
+
+It streams the default feedback packet (sub-payloads 1, 3, 4, 5, 6, 13, 16 with their
+exact lengths) every 20 ms, answers Request Extra (hardware 1.0.4, firmware 1.2.0,
+UDID) and Get Controller Gain in the next packet, and executes Base Control as the
+firmware does (reference section 4.2), as a differential drive with a wheel
+acceleration limit. It reports wrapping encoders and timestamps, the gyro angle and
+rate, and bumpers, cliffs and wheel drops from a :class:`~laserturret.sim.world.World`.
+The last command holds until replaced (the real firmware has no documented watchdog).
+
+Pacing: ``REALTIME`` emits on absolute 20 ms deadlines (what a real base does, for the
+CLI and the ``sim`` backend). ``LOCKSTEP`` emits the next packet as soon as the client
+has answered the last one with any command (the official driver and ours answer every
+packet), so simulated time runs as fast as the client and does not depend on the speed
+of the machine; without an answer it waits :data:`LOCKSTEP_IDLE_S` of wall time.
+Simulated time (:meth:`KobukiSim.clock_ns`) is 20 ms per packet in both modes.
+
+Fault hooks: :meth:`KobukiSim.inject_junk`, :meth:`KobukiSim.drop_packets`,
+:meth:`KobukiSim.unplug` / :meth:`KobukiSim.replug`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import enum
+import math
+import time
+from pathlib import Path
+
+from laserturret.config.mobile_base import KobukiSimConfig, MobileBaseConfig
+from laserturret.devices.kobuki.codec import (
+    BaseControl,
+    BasicSensorData,
+    CliffSensor,
+    Command,
+    ControllerInfo,
+    Current,
+    DockingIR,
+    ExtraRequest,
+    FirmwareVersion,
+    GeneralPurposeInput,
+    GeneralPurposeOutput,
+    GetControllerGain,
+    HardwareVersion,
+    InertialSensor,
+    PacketFinder,
+    RawGyro,
+    RequestExtra,
+    SetControllerGain,
+    Sound,
+    SoundSequenceCommand,
+    Udid,
+    decode_commands,
+    encode_packet,
+)
+from laserturret.devices.kobuki.driver import KobukiDriver
+from laserturret.devices.kobuki.odometry import TICK_TO_M, WHEELBASE_M
+from laserturret.devices.mobile_base import Clock, Pose2D
+from laserturret.log import get_logger
+from laserturret.sim._kobuki_pty import PtyPort
+from laserturret.sim.world import World
+
+_log = get_logger("sim.kobuki")
+
+#: A real Kobuki streams one feedback packet every 20 ms from power-on.
+FEEDBACK_PERIOD_S = 0.020
+FEEDBACK_PERIOD_NS = 20_000_000
+#: Lock-step: emit anyway after this much wall time without an answer (start-up, idle
+#: client): the client then sees the real 50 Hz rate.
+LOCKSTEP_IDLE_S = 0.020
+#: Real-time pacing: if the loop fell this far behind, skip ahead instead of bursting.
+MAX_LAG_S = 0.2
+FIRMWARE_VERSION = (1, 2, 0)
+HARDWARE_VERSION = (1, 0, 4)
+#: Factory wheel-controller gains times 1000 (Kp 100, Ki 0.1, Kd 2).
+FACTORY_GAINS = (100_000, 100, 2_000)
+#: Cliff PSD readings over floor and over a drop (a real floor reads about 1600-2000).
+FLOOR_ADC = 1700
+DROP_ADC = 40
+#: 16.5 V in 0.1 V: a charged battery.
+BATTERY_DV = 165
+#: PWM percent at the top wheel speed of 0.7 m/s.
+PWM_PER_MPS = 100 / 0.7
+#: One raw gyro digit: 0.00875 deg/s.
+GYRO_DIGIT_DEG_S = 0.00875
+#: GPIO analog inputs with nothing attached read full scale.
+ANALOG_IDLE = (4095, 4095, 4095, 4095)
+HALF_BASE_MM = 1000 * WHEELBASE_M / 2
+
+
+class Pacing(enum.Enum):
+    """How the simulator schedules its packets (see the module docstring)."""
+
+    REALTIME = "realtime"
+    LOCKSTEP = "lockstep"
+
+
+def wheel_speeds_mps(cmd: BaseControl) -> tuple[float, float]:
+    """Left and right wheel speeds the firmware derives from (speed, radius) (section 4.2)."""
+    s, r = cmd.speed_mm_s, cmd.radius_mm
+    left: float
+    right: float
+    if r == 0:
+        left, right = s, s
+    elif r == 1:
+        left, right = -s, s
+    elif r == -1:
+        left, right = s, -s
+    elif r > 1:
+        left, right = s * (r - HALF_BASE_MM) / (r + HALF_BASE_MM), s
+    else:
+        a = -r
+        left, right = s, s * (a - HALF_BASE_MM) / (a + HALF_BASE_MM)
+    return left / 1000.0, right / 1000.0
+
+
+def _clamp(v: int, lo: int, hi: int) -> int:
+    return lo if v < lo else hi if v > hi else v
+
+
+def _wrap(a: float) -> float:
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+class KobukiSim:
+    """The simulated base. ``start`` opens the pty and streams; ``close`` stops it.
+
+    Args:
+        config: motion limits, start pose, counters at power-on, UDID and world.
+        link: also expose the pty as this symlink (re-pointed on replug).
+        pacing: real time or lock-step with the client.
+        firmware: the firmware version to report (tests try unsupported ones).
+    """
+
+    def __init__(
+        self,
+        config: KobukiSimConfig | None = None,
+        *,
+        link: str | Path | None = None,
+        pacing: Pacing = Pacing.REALTIME,
+        firmware: tuple[int, int, int] = FIRMWARE_VERSION,
+    ) -> None:
+        cfg = config if config is not None else KobukiSimConfig()
+        self._cfg = cfg
+        self._pacing = pacing
+        self._firmware = firmware
+        self.world = World.from_config(cfg.world)
+        self._pty = PtyPort(link)
+        self._finder = PacketFinder()
+        self._task: asyncio.Task[None] | None = None
+        self._answered = asyncio.Event()
+        x, y, yaw = cfg.start_pose
+        self._pose = Pose2D(x, y, _wrap(yaw))
+        self._v_left = self._v_right = 0.0
+        self._enc_left = float(cfg.start_encoder_ticks[0])
+        self._enc_right = float(cfg.start_encoder_ticks[1])
+        self._steps = 0
+        self._gyro_frame = 0
+        self._pending_extra = 0
+        self._pending_gains = False
+        self._gains = (0, *FACTORY_GAINS)
+        self._junk = b""
+        self._drop = 0
+        #: The Base Control in force (held until replaced).
+        self.command = BaseControl(0, 0)
+        #: How many commands (of any kind) arrived.
+        self.commands_received = 0
+        #: ``time.perf_counter_ns()`` when the latest Base Control arrived.
+        self.last_command_perf_ns = 0
+        #: Sound sequences and tones requested, in order.
+        self.sounds: list[int | tuple[int, int]] = []
+        self.gpio_out = 0x00F0
+        self.packets_sent = 0
+        self.packets_dropped = 0
+
+    # --- lifecycle ---------------------------------------------------------------------
+
+    @property
+    def path(self) -> str:
+        """The serial device a client opens (the symlink if one was given)."""
+        return self._pty.path
+
+    async def start(self) -> None:
+        """Open the pty and start streaming.
+
+        Raises:
+            FileExistsError: the link path exists and is not a symlink.
+        """
+        self._plug()
+        self._task = asyncio.get_running_loop().create_task(self._run(), name="kobuki-sim")
+        _log.info("kobuki sim started", path=self.path, pacing=self._pacing.value,
+                  firmware=".".join(map(str, self._firmware)))
+
+    async def close(self) -> None:
+        """Stop streaming and remove the pty (and its symlink)."""
+        if self._task is not None:
+            self._task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._task
+            self._task = None
+        self._unplug_fds()
+        self._pty.close(remove_link=True)
+
+    def _plug(self) -> None:
+        self._pty.open()
+        self._finder = PacketFinder()
+        asyncio.get_running_loop().add_reader(self._pty.master_fd, self._on_readable)
+
+    def _unplug_fds(self) -> None:
+        if self._pty.is_open:
+            asyncio.get_running_loop().remove_reader(self._pty.master_fd)
+            self._pty.close()
+
+    # --- fault hooks -------------------------------------------------------------------
+
+    def inject_junk(self, data: bytes) -> None:
+        """Send ``data`` before the next packet (line noise, a partial packet...)."""
+        self._junk += data
+
+    def drop_packets(self, n: int) -> None:
+        """Do not send the next ``n`` packets (time and motion still advance)."""
+        self._drop += n
+
+    def unplug(self) -> None:
+        """Pull the USB cable: the pty disappears, the robot keeps its last command."""
+        self._unplug_fds()
+        _log.info("kobuki sim unplugged")
+
+    def replug(self) -> None:
+        """Plug the cable back in: a new pty (the symlink follows it)."""
+        if not self._pty.is_open:
+            self._plug()
+            _log.info("kobuki sim plugged in", path=self.path)
+
+    # --- ground truth ------------------------------------------------------------------
+
+    @property
+    def true_pose(self) -> Pose2D:
+        """Where the robot really is, in the world frame."""
+        return self._pose
+
+    @property
+    def wheel_speeds(self) -> tuple[float, float]:
+        """Actual left and right wheel speeds [m/s]."""
+        return self._v_left, self._v_right
+
+    def clock_ns(self) -> int:
+        """Simulated time since start: 20 ms per packet. Inject it into clients."""
+        return self._steps * FEEDBACK_PERIOD_NS
+
+    # --- command side ------------------------------------------------------------------
+
+    def _on_readable(self) -> None:
+        data = self._pty.read()
+        if not data:
+            return
+        for payload in self._finder.feed(data):
+            decoded = decode_commands(payload)
+            for cmd in decoded.items:
+                self._on_command(cmd)
+            if decoded.items:
+                self._answered.set()
+
+    def _on_command(self, cmd: Command) -> None:
+        self.commands_received += 1
+        match cmd:
+            case BaseControl():
+                self.command = cmd
+                self.last_command_perf_ns = time.perf_counter_ns()
+            case RequestExtra(flags=flags):
+                self._pending_extra |= flags
+            case GetControllerGain():
+                self._pending_gains = True
+            case SetControllerGain(gain_type=t, kp_milli=p, ki_milli=i, kd_milli=d):
+                self._gains = (t, *FACTORY_GAINS) if t == 0 else (t, p, i, d)
+            case SoundSequenceCommand(sequence=seq):
+                self.sounds.append(seq)
+            case Sound(note=note, duration_ms=ms):
+                self.sounds.append((note, ms))
+            case GeneralPurposeOutput(flags=flags):
+                self.gpio_out = flags
+
+    # --- loop --------------------------------------------------------------------------
+
+    async def _run(self) -> None:
+        loop = asyncio.get_running_loop()
+        deadline = loop.time()
+        self._emit()
+        while True:
+            if self._pacing is Pacing.REALTIME:
+                deadline += FEEDBACK_PERIOD_S
+                lag = loop.time() - deadline
+                if lag > MAX_LAG_S:
+                    deadline = loop.time()
+                await asyncio.sleep(max(0.0, deadline - loop.time()))
+            else:
+                with contextlib.suppress(TimeoutError):
+                    async with asyncio.timeout(LOCKSTEP_IDLE_S):
+                        await self._answered.wait()
+            self._step(FEEDBACK_PERIOD_S)
+            self._emit()
+
+    def _step(self, dt: float) -> None:
+        self._steps += 1
+        pose = self._pose
+        if self.world.wheel_drops(pose):
+            # A wheel hangs in the air: no traction, the robot stays where it fell.
+            self._v_left = self._v_right = 0.0
+            return
+        target_l, target_r = wheel_speeds_mps(self.command)
+        dv = self._cfg.accel_mps2 * dt
+        vl = self._v_left + max(-dv, min(dv, target_l - self._v_left))
+        vr = self._v_right + max(-dv, min(dv, target_r - self._v_right))
+        v = 0.5 * (vl + vr)
+        w = (vr - vl) / WHEELBASE_M
+        th = pose.yaw_rad
+        if abs(w) > 1e-9:
+            # Exact arc: the true pose has no integration error of its own.
+            x = pose.x_m + v / w * (math.sin(th + w * dt) - math.sin(th))
+            y = pose.y_m - v / w * (math.cos(th + w * dt) - math.cos(th))
+        else:
+            x = pose.x_m + v * dt * math.cos(th)
+            y = pose.y_m + v * dt * math.sin(th)
+        new = Pose2D(x, y, _wrap(th + w * dt))
+        if self.world.blocks(pose, new):
+            # Pushing into a wall: the wheels stall.
+            self._v_left = self._v_right = 0.0
+            return
+        self._v_left, self._v_right = vl, vr
+        self._enc_left += vl * dt / TICK_TO_M
+        self._enc_right += vr * dt / TICK_TO_M
+        self._pose = new
+
+    def _packet(self) -> bytes:
+        pose = self._pose
+        vl, vr = self._v_left, self._v_right
+        w = (vr - vl) / WHEELBASE_M
+        cliffs = self.world.cliffs(pose)
+        basic = BasicSensorData(
+            timestamp_ms=(self._cfg.start_timestamp_ms + self._steps * 20) & 0xFFFF,
+            bumper=int(self.world.bumpers(pose)),
+            wheel_drop=int(self.world.wheel_drops(pose)),
+            cliff=int(cliffs),
+            left_encoder=math.floor(self._enc_left) & 0xFFFF,
+            right_encoder=math.floor(self._enc_right) & 0xFFFF,
+            left_pwm=_clamp(round(vl * PWM_PER_MPS), -100, 100),
+            right_pwm=_clamp(round(vr * PWM_PER_MPS), -100, 100),
+            buttons=0,
+            charger=0,
+            battery_dv=BATTERY_DV,
+            overcurrent=0,
+        )
+        rate_deg = math.degrees(w)
+        inertial = InertialSensor(
+            angle_cdeg=_clamp(round(math.degrees(pose.yaw_rad) * 100), -18000, 18000),
+            angle_rate_cdeg_s=_clamp(round(rate_deg * 100), -32768, 32767),
+        )
+        adc = [DROP_ADC if cliffs & bit else FLOOR_ADC for bit in (1, 2, 4)]
+        # Two or three raw samples per packet, as a real base sends; sensor axes.
+        n = 3 if self._steps % 2 else 2
+        z = _clamp(round(rate_deg / GYRO_DIGIT_DEG_S), -32768, 32767)
+        gyro = RawGyro(self._gyro_frame, tuple((0, 0, z) for _ in range(n)))
+        self._gyro_frame = (self._gyro_frame + n) & 0xFF
+        items: list[
+            BasicSensorData | DockingIR | InertialSensor | CliffSensor | Current | RawGyro
+            | GeneralPurposeInput | HardwareVersion | FirmwareVersion | Udid | ControllerInfo
+        ] = [
+            basic,
+            DockingIR(0, 0, 0),
+            inertial,
+            CliffSensor(*adc),
+            Current(0, 0),
+            gyro,
+            GeneralPurposeInput(0, ANALOG_IDLE),
+        ]
+        if self._pending_extra & ExtraRequest.HARDWARE_VERSION:
+            items.append(HardwareVersion(*HARDWARE_VERSION))
+        if self._pending_extra & ExtraRequest.FIRMWARE_VERSION:
+            items.append(FirmwareVersion(*self._firmware))
+        if self._pending_extra & ExtraRequest.UDID:
+            items.append(Udid(*self._cfg.udid))
+        if self._pending_gains:
+            items.append(ControllerInfo(*self._gains))
+        self._pending_extra = 0
+        self._pending_gains = False
+        return encode_packet(*items)
+
+    def _emit(self) -> None:
+        self._answered.clear()
+        packet = self._packet()
+        if not self._pty.is_open:
+            return
+        if self._drop:
+            self._drop -= 1
+            self.packets_dropped += 1
+            return
+        data = self._junk + packet
+        self._junk = b""
+        if self._pty.write(data) < len(data):
+            # Nobody is reading and the pty buffer is full: a real base keeps streaming
+            # into the void too.
+            self.packets_dropped += 1
+        else:
+            self.packets_sent += 1
+
+
+class SimulatedKobukiBase(KobukiDriver):
+    """The ``sim`` backend: the real driver talking to a real-time :class:`KobukiSim`."""
+
+    def __init__(self, config: MobileBaseConfig, clock: Clock = time.monotonic_ns) -> None:
+        super().__init__(config, "", clock=clock)
+        self.sim = KobukiSim(config.sim)
+
+    async def start(self) -> None:
+        """Start the simulator, then the driver on its pty."""
+        await self.sim.start()
+        self.port = self.sim.path
+        try:
+            await super().start()
+        except BaseException:
+            await self.sim.close()
+            raise
+
+    async def close(self) -> None:
+        """Close the driver (which stops the base), then the simulator."""
+        try:
+            await super().close()
+        finally:
+            await self.sim.close()
