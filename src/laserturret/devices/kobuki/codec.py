@@ -434,9 +434,10 @@ def _dec_gpio(data: bytes) -> GeneralPurposeInput:
 
 def _dec_version(cls: type[HardwareVersion] | type[FirmwareVersion], data: bytes) -> Feedback:
     if len(data) == 2:
-        # Legacy 2-byte form: a decimal-coded uint16 (104 means 1.0.4).
+        # Legacy 2-byte form: a uint16 with one decimal digit per part (104 means 1.0.4,
+        # the one example the reference gives).
         (value,) = struct.unpack("<H", data)
-        return cls(value // 10000, value // 100 % 100, value % 100)
+        return cls(value // 100, value // 10 % 10, value % 10)
     patch, minor, major, _ = _Version.LAYOUT.unpack(data)
     return cls(major, minor, patch)
 

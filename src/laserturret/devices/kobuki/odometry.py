@@ -80,6 +80,9 @@ class KobukiOdometry:
         """Put the origin of ``odom`` at the current pose (gyro offset re-captured)."""
         self._x = self._y = self._theta = 0.0
         self._heading_offset = self._gyro_rad
+        if self._odometry is not None:
+            o = self._odometry
+            self._odometry = Odometry(o.stamp_ns, Pose2D(0.0, 0.0, 0.0), o.v_mps, o.omega_radps)
 
     def update(
         self, basic: BasicSensorData, inertial: InertialSensor | None, stamp_ns: int
