@@ -189,6 +189,9 @@ class KobukiDriver:
         self.skipped_sub_payloads = 0
         self.reconnects = 0
         self.watchdog_stops = 0
+        #: Packets whose handling raised (each one sent a stop).
+        self.handler_errors = 0
+        self._failing = 0
         self._finder_totals = [0, 0, 0]
 
     # --- MobileBase: state -------------------------------------------------------------
@@ -357,9 +360,16 @@ class KobukiDriver:
             self._handle(payload)
         except Exception:
             # Never let a bad packet kill the link, but never keep driving on it either.
-            _log.exception("kobuki packet handling failed; stopping")
             self._cmd = STOP
             self._send(STOP)
+            if not self._failing:
+                _log.exception("kobuki packet handling failed; stopping")
+            self._failing += 1
+            self.handler_errors += 1
+        else:
+            if self._failing:
+                _log.info("kobuki packet handling recovered", failed_packets=self._failing)
+                self._failing = 0
 
     def _handle(self, payload: bytes) -> None:
         decoded = decode_feedback(payload)

@@ -1,0 +1,69 @@
+"""A lock-step simulated Kobuki on a pty and the real driver on it (real pyserial)."""
+
+from __future__ import annotations
+
+import asyncio
+from collections.abc import AsyncIterator, Awaitable, Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from laserturret.config.mobile_base import KobukiSimConfig, MobileBaseConfig, SimWorldConfig
+from laserturret.devices.kobuki.driver import KobukiDriver
+from laserturret.sim.kobuki import FIRMWARE_VERSION, KobukiSim, Pacing
+
+Segment = tuple[float, float, float, float]
+
+
+@dataclass
+class Rig:
+    sim: KobukiSim
+    driver: KobukiDriver
+    config: MobileBaseConfig
+
+    async def packets(self, n: int) -> None:
+        """Let ``n`` odometry updates pass."""
+        for _ in range(n):
+            await self.driver.next_odometry()
+
+
+RigFactory = Callable[..., Awaitable[Rig]]
+
+
+@pytest.fixture
+async def make_rig(tmp_path: Path) -> AsyncIterator[RigFactory]:
+    made: list[Rig] = []
+
+    async def make(
+        *,
+        walls: tuple[Segment, ...] = (),
+        drops: tuple[Segment, ...] = (),
+        start_pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
+        firmware: tuple[int, int, int] = FIRMWARE_VERSION,
+        start: bool = True,
+        **overrides: Any,
+    ) -> Rig:
+        # Counters start just below 65536 so every test crosses the 16-bit wrap.
+        sim_cfg = KobukiSimConfig(
+            world=SimWorldConfig(walls_m=walls, drops_m=drops), start_pose=start_pose,
+            start_timestamp_ms=65000, start_encoder_ticks=(65000, 65300),
+        )
+        sim = KobukiSim(sim_cfg, link=tmp_path / f"kobuki{len(made)}", pacing=Pacing.LOCKSTEP,
+                        firmware=firmware)
+        await sim.start()
+        cfg = MobileBaseConfig(sim=sim_cfg, **overrides)
+        rig = Rig(sim, KobukiDriver(cfg, sim.path, clock=sim.clock_ns), cfg)
+        made.append(rig)
+        if start:
+            await rig.driver.start()
+        return rig
+
+    yield make
+    for rig in made:
+        await rig.driver.close()
+        await rig.sim.close()
+    await asyncio.sleep(0)
+    current = asyncio.current_task()
+    assert [t for t in asyncio.all_tasks() if t is not current] == []

@@ -1,0 +1,340 @@
+"""The Kobuki driver against the simulator over a pty, with the real pyserial-asyncio-fast."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from collections.abc import Callable
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from laserturret.devices.kobuki.codec import BaseControl, ControllerInfo, encode_packet
+from laserturret.devices.kobuki.driver import LinkState, velocity_to_base_control
+from laserturret.devices.kobuki.odometry import WHEELBASE_M, KobukiOdometry
+from laserturret.devices.mobile_base import BaseSound, Bumper, Cliff, MobileBase
+from laserturret.errors import (
+    DeviceInitError,
+    DeviceIOError,
+    DeviceNotFoundError,
+    LimitError,
+    SafetyError,
+)
+from laserturret.sim.kobuki import wheel_speeds_mps
+from laserturret.sim.world import ROBOT_RADIUS_M
+
+from .conftest import Rig, RigFactory
+
+STOP = BaseControl(0, 0)
+#: Wall-clock bound for waiting on link-state changes (never reached when healthy).
+WAIT_S = 5.0
+
+
+async def until(cond: Callable[[], bool]) -> None:
+    async with asyncio.timeout(WAIT_S):
+        while not cond():
+            await asyncio.sleep(0.005)
+
+
+# --- pure ---------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("v", "w", "expected"),
+    [
+        (0.1, 0.0, BaseControl(100, 0)),
+        (0.2, 0.00005, BaseControl(200, 0)),
+        (0.0, 1.0, BaseControl(115, 1)),
+        (0.0, -1.0, BaseControl(-115, 1)),
+        (0.1, 1.0, BaseControl(215, 100)),
+        (0.1, -1.0, BaseControl(215, -100)),
+        (0.0005, 1.0, BaseControl(115, 1)),  # |radius| <= 1 mm: spin
+        (-0.1, 0.0, BaseControl(-100, 0)),
+    ],
+)
+def test_velocity_to_base_control(v: float, w: float, expected: BaseControl) -> None:
+    assert velocity_to_base_control(v, w) == expected
+
+
+@settings(max_examples=80)
+@given(st.floats(-0.7, 0.7), st.floats(-3.0, 3.0))
+def test_base_control_round_trip_through_firmware_model(v: float, w: float) -> None:
+    vl, vr = wheel_speeds_mps(velocity_to_base_control(v, w))
+    # Integer mm and mm/s on the wire (and a radius of 1 mm meaning "spin"): a few mm/s
+    # of rounding on each wheel.
+    tol = 0.003 + abs(w) * 0.004 + abs(v) * 0.01
+    assert vl == pytest.approx(v - w * WHEELBASE_M / 2, abs=tol)
+    assert vr == pytest.approx(v + w * WHEELBASE_M / 2, abs=tol)
+
+
+# --- start-up -----------------------------------------------------------------------------
+
+
+async def test_start_identifies_the_base(make_rig: RigFactory) -> None:
+    rig = await make_rig()
+    d = rig.driver
+    assert isinstance(d, MobileBase)
+    assert d.connected and d.state is LinkState.RUNNING
+    assert str(d.firmware_version) == "1.2.0"
+    assert str(d.hardware_version) == "1.0.4"
+    assert str(d.udid) == "1795167031-1379942449-909329206"
+    assert d.controller_info == ControllerInfo(0, 100_000, 100, 2_000)
+    o = await d.next_odometry()
+    assert o.pose.x_m == 0.0 and o.pose.yaw_rad == 0.0
+
+
+async def test_unsupported_firmware_is_refused(make_rig: RigFactory) -> None:
+    rig = await make_rig(firmware=(2, 0, 0), start=False)
+    with pytest.raises(DeviceInitError, match=r"firmware 2\.0\.0 is not supported"):
+        await rig.driver.start()
+    assert rig.driver.state is LinkState.CLOSED
+
+
+async def test_missing_port_is_not_found() -> None:
+    from laserturret.config.mobile_base import MobileBaseConfig
+    from laserturret.devices.kobuki.driver import KobukiDriver
+
+    d = KobukiDriver(MobileBaseConfig(), "/nonexistent/ttyKOBUKI")
+    with pytest.raises(DeviceNotFoundError, match="ttyKOBUKI"):
+        await d.start()
+
+
+# --- motion -------------------------------------------------------------------------------
+
+
+async def test_straight_run_odometry_matches_truth(make_rig: RigFactory) -> None:
+    rig = await make_rig()
+    d = rig.driver
+    o = await d.next_odometry()
+    while o.pose.x_m < 1.0:
+        d.command_velocity(0.14, 0.0)
+        o = await d.next_odometry()
+    d.command_velocity(0.0, 0.0)
+    await rig.packets(20)
+    o = await d.next_odometry()
+    t = rig.sim.true_pose
+    assert o.pose.x_m == pytest.approx(t.x_m, abs=0.002)
+    assert o.pose.y_m == pytest.approx(t.y_m, abs=0.002)
+    assert abs(o.pose.yaw_rad - t.yaw_rad) < math.radians(0.1)
+    assert rig.sim.wheel_speeds == (0.0, 0.0)
+    assert d.framing_errors == {"junk_bytes": 0, "bad_checksum": 0, "truncated": 0}
+
+
+async def test_commands_are_saturated_to_config_limits(make_rig: RigFactory) -> None:
+    rig = await make_rig()
+    rig.driver.command_velocity(5.0, 0.0)
+    await rig.packets(2)
+    assert rig.sim.command == BaseControl(140, 0)
+    rig.driver.command_velocity(0.0, -9.0)
+    await rig.packets(2)
+    assert rig.sim.command == BaseControl(-115, 1)
+    with pytest.raises(LimitError):
+        rig.driver.command_velocity(math.nan, 0.0)
+
+
+async def test_reset_odometry_makes_current_pose_the_origin(make_rig: RigFactory) -> None:
+    rig = await make_rig(start_pose=(1.0, 2.0, 0.5))
+    d = rig.driver
+    for _ in range(100):
+        d.command_velocity(0.1, 0.5)
+        await d.next_odometry()
+    d.command_velocity(0.0, 0.0)
+    await rig.packets(20)
+    d.reset_odometry()
+    assert d.odometry is not None and d.odometry.pose.x_m == 0.0
+    origin = rig.sim.true_pose
+    o = await d.next_odometry()
+    while o.pose.x_m < 0.3:
+        d.command_velocity(0.1, 0.0)
+        o = await d.next_odometry()
+    t = rig.sim.true_pose
+    travelled = math.hypot(t.x_m - origin.x_m, t.y_m - origin.y_m)
+    assert o.pose.x_m == pytest.approx(travelled, abs=0.003)
+    assert abs(o.pose.y_m) < 0.003 and abs(o.pose.yaw_rad) < math.radians(0.2)
+
+
+async def test_sound_sequence_reaches_the_base(make_rig: RigFactory) -> None:
+    rig = await make_rig()
+    rig.driver.play_sound(BaseSound.BUTTON)
+    await rig.packets(2)
+    assert rig.sim.sounds == [int(BaseSound.BUTTON)]
+
+
+# --- safety -------------------------------------------------------------------------------
+
+
+async def test_bumper_stops_latches_and_allows_backing_off(make_rig: RigFactory) -> None:
+    wall_x = 0.8
+    rig = await make_rig(walls=((wall_x, -1.0, wall_x, 1.0),))
+    d = rig.driver
+    with pytest.raises(SafetyError, match="latch"):
+        for _ in range(1000):
+            d.command_velocity(0.14, 0.0)
+            await d.next_odometry()
+    assert d.safety.latched and d.safety.bumper == Bumper.CENTRE
+    # The stop went out in the same callback: the base has it before the next packet.
+    await rig.packets(1)
+    assert rig.sim.command == STOP
+    await rig.packets(10)
+    assert rig.sim.wheel_speeds == (0.0, 0.0)
+    assert rig.sim.true_pose.x_m <= wall_x - ROBOT_RADIUS_M + 1e-9
+    with pytest.raises(SafetyError):
+        d.command_velocity(-0.05, 0.0)
+    d.clear_safety()
+    assert d.safety.reverse_only and not d.safety.latched
+    with pytest.raises(SafetyError, match="only reversing"):
+        d.command_velocity(0.05, 0.0)
+    for _ in range(30):
+        d.command_velocity(-0.1, 0.0)
+        await d.next_odometry()
+    assert d.sensors is not None and not d.sensors.bumper
+    assert not d.safety.reverse_only
+    d.command_velocity(0.05, 0.0)  # free again
+
+
+async def test_cliff_stops_and_cannot_be_cleared_over_the_drop(make_rig: RigFactory) -> None:
+    rig = await make_rig(drops=((0.6, -1.0, 2.0, 1.0),))
+    d = rig.driver
+    with pytest.raises(SafetyError):
+        for _ in range(1000):
+            d.command_velocity(0.14, 0.0)
+            await d.next_odometry()
+    assert d.safety.cliff & Cliff.CENTRE
+    await rig.packets(1)
+    assert rig.sim.command == STOP
+    await rig.packets(10)
+    assert not d.safety.wheel_drop and rig.sim.true_pose.x_m < 0.6
+    with pytest.raises(SafetyError, match="cannot clear"):
+        d.clear_safety()
+    assert d.safety.latched
+
+
+async def test_watchdog_stops_a_stale_command(make_rig: RigFactory) -> None:
+    rig = await make_rig()
+    d = rig.driver
+    await d.next_odometry()
+    d.command_velocity(0.1, 0.0)
+    t0 = rig.sim.clock_ns()
+    stopped_at = None
+    while rig.sim.clock_ns() - t0 < 1_000_000_000:
+        await d.next_odometry()
+        if stopped_at is None and rig.sim.command == STOP:
+            stopped_at = rig.sim.clock_ns() - t0
+    assert stopped_at is not None
+    assert 0.3e9 <= stopped_at <= 0.36e9
+    assert d.watchdog_stops == 1
+    assert rig.sim.wheel_speeds == (0.0, 0.0)
+    assert 0.025 < rig.sim.true_pose.x_m < 0.045
+
+
+async def test_fresh_commands_keep_the_watchdog_quiet(make_rig: RigFactory) -> None:
+    rig = await make_rig(watchdog_s=0.1)
+    for _ in range(50):
+        rig.driver.command_velocity(0.1, 0.0)
+        await rig.packets(4)  # every 80 ms, inside 0.1 s
+    assert rig.driver.watchdog_stops == 0 and rig.sim.command == BaseControl(100, 0)
+
+
+async def test_close_sends_a_stop_last(make_rig: RigFactory) -> None:
+    rig = await make_rig()
+    rig.driver.command_velocity(0.1, 0.3)
+    await rig.packets(3)
+    await rig.driver.close()
+    await asyncio.sleep(0.05)
+    assert rig.sim.command == STOP
+    with pytest.raises(DeviceIOError):
+        rig.driver.command_velocity(0.1, 0.0)
+
+
+async def test_exception_in_packet_handling_stops(
+    make_rig: RigFactory, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    rig = await make_rig()
+    d = rig.driver
+    d.command_velocity(0.1, 0.0)
+    await rig.packets(2)
+
+    def boom(*_: object) -> None:
+        raise RuntimeError("injected")
+
+    monkeypatch.setattr(KobukiOdometry, "update", boom)
+    await until(lambda: rig.sim.command == STOP)
+    assert d.handler_errors >= 1
+    monkeypatch.undo()
+    await rig.packets(2)
+    assert d.connected and rig.sim.command == STOP
+
+
+# --- faults -------------------------------------------------------------------------------
+
+
+async def test_junk_truncation_and_drops_are_survived(make_rig: RigFactory) -> None:
+    rig = await make_rig()
+    d = rig.driver
+    rig.sim.inject_junk(b"\x00\x13\x11junk")
+    await rig.packets(3)
+    rig.sim.inject_junk(encode_packet(BaseControl(1, 2))[:5])  # a cut packet
+    await rig.packets(3)
+    bad = bytearray(encode_packet(BaseControl(1, 2)))
+    bad[-1] ^= 0xFF
+    rig.sim.inject_junk(bytes(bad))
+    await rig.packets(3)
+    rig.sim.drop_packets(3)
+    before = d.packets
+    for _ in range(20):
+        d.command_velocity(0.1, 0.0)
+        await d.next_odometry()
+    errs = d.framing_errors
+    assert errs["junk_bytes"] >= 7
+    assert errs["truncated"] >= 1 and errs["bad_checksum"] >= 1
+    assert d.packets - before >= 20
+    o = await d.next_odometry()
+    assert o.pose.x_m == pytest.approx(rig.sim.true_pose.x_m, abs=0.002)
+
+
+async def test_lost_port_stops_and_reconnects(make_rig: RigFactory) -> None:
+    rig = await make_rig()
+    d = rig.driver
+    d.command_velocity(0.1, 0.0)
+    await rig.packets(2)
+    rig.sim.unplug()
+    await until(lambda: d.state is LinkState.RECONNECTING)
+    with pytest.raises(DeviceIOError):
+        d.command_velocity(0.1, 0.0)
+    rig.sim.replug()
+    await until(lambda: d.state is LinkState.RUNNING)
+    assert d.reconnects == 1
+    await rig.packets(2)
+    # The base must not resume the old command after the cable comes back.
+    assert rig.sim.command == STOP
+    d.command_velocity(0.05, 0.0)
+    await rig.packets(2)
+    assert rig.sim.command == BaseControl(50, 0)
+
+
+async def test_feedback_timeout_stops_and_recovers(make_rig: RigFactory) -> None:
+    rig = await make_rig()
+    d = rig.driver
+    d.command_velocity(0.1, 0.0)
+    await rig.packets(2)
+    rig.sim.drop_packets(40)  # 0.8 s of silence at the idle 50 Hz rate
+    await until(lambda: d.state is LinkState.RECONNECTING)
+    assert rig.sim.command == STOP
+    await until(lambda: d.state is LinkState.RUNNING)
+    await rig.packets(2)
+    assert rig.sim.command == STOP
+
+
+async def test_next_odometry_fails_when_link_is_lost(make_rig: RigFactory) -> None:
+    rig = await make_rig()
+    waiter = asyncio.ensure_future(rig.driver.next_odometry())
+    rig.sim.drop_packets(1000)
+    rig.sim.unplug()
+    with pytest.raises((DeviceIOError, TimeoutError)):
+        await waiter
+    rig.sim.replug()
+
+
+def test_rig_type_is_exported() -> None:
+    assert Rig.__name__ == "Rig"
