@@ -61,8 +61,6 @@ from laserturret.log import get_logger
 from laserturret.sim._kobuki_pty import PtyPort
 from laserturret.sim.world import World
 
-_log = get_logger("sim.kobuki")
-
 #: A real Kobuki streams one feedback packet every 20 ms from power-on.
 FEEDBACK_PERIOD_S = 0.020
 FEEDBACK_PERIOD_NS = 20_000_000
@@ -143,6 +141,8 @@ class KobukiSim:
     ) -> None:
         cfg = config if config is not None else KobukiSimConfig()
         self._cfg = cfg
+        # Bound per instance: module import may precede configure_logging().
+        self._log = get_logger("sim.kobuki")
         self._pacing = pacing
         self._firmware = firmware
         self.world = World.from_config(cfg.world)
@@ -189,7 +189,7 @@ class KobukiSim:
         """
         self._plug()
         self._task = asyncio.get_running_loop().create_task(self._run(), name="kobuki-sim")
-        _log.info("kobuki sim started", path=self.path, pacing=self._pacing.value,
+        self._log.info("kobuki sim started", path=self.path, pacing=self._pacing.value,
                   firmware=".".join(map(str, self._firmware)))
 
     async def close(self) -> None:
@@ -225,13 +225,13 @@ class KobukiSim:
     def unplug(self) -> None:
         """Pull the USB cable: the pty disappears, the robot keeps its last command."""
         self._unplug_fds()
-        _log.info("kobuki sim unplugged")
+        self._log.info("kobuki sim unplugged")
 
     def replug(self) -> None:
         """Plug the cable back in: a new pty (the symlink follows it)."""
         if not self._pty.is_open:
             self._plug()
-            _log.info("kobuki sim plugged in", path=self.path)
+            self._log.info("kobuki sim plugged in", path=self.path)
 
     # --- ground truth ------------------------------------------------------------------
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import sys
 from collections.abc import AsyncIterator, Awaitable, Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -12,6 +13,7 @@ import pytest
 
 from laserturret.config.mobile_base import KobukiSimConfig, MobileBaseConfig, SimWorldConfig
 from laserturret.devices.kobuki.driver import KobukiDriver
+from laserturret.log import configure_logging
 from laserturret.sim.kobuki import FIRMWARE_VERSION, KobukiSim, Pacing
 
 Segment = tuple[float, float, float, float]
@@ -30,6 +32,12 @@ class Rig:
 
 
 RigFactory = Callable[..., Awaitable[Rig]]
+
+
+@pytest.fixture(autouse=True)
+def _log_to_this_test() -> None:
+    # CLI tests leave structlog writing to their own (by now closed) capture stream.
+    configure_logging("console", "info", stream=sys.stderr)
 
 
 @pytest.fixture
