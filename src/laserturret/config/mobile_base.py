@@ -28,10 +28,10 @@ class GoalControlConfig(Section):
         0.1, gt=0.0, le=2.0, description="intermediate trajectory point passed within this"
     )
     turn_in_place_rad: float = Field(
-        0.8, gt=0.0, le=3.2, description="heading error above which the base turns on the spot"
+        1.6, gt=0.0, le=3.2, description="heading error above which the base turns on the spot"
     )
     decel_mps2: float = Field(
-        0.25, gt=0.0, description="planned deceleration towards the final goal"
+        0.25, gt=0.0, description="planned deceleration onto the final goal point"
     )
     min_speed_mps: float = Field(
         0.02, ge=0.0, description="slowest forward speed short of the goal"
