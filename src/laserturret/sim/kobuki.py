@@ -38,7 +38,9 @@ from laserturret.devices.kobuki.codec import (
     Current,
     DockingIR,
     ExtraRequest,
+    Feedback,
     FirmwareVersion,
+    GainType,
     GeneralPurposeInput,
     GeneralPurposeOutput,
     GetControllerGain,
@@ -273,7 +275,7 @@ class KobukiSim:
             case GetControllerGain():
                 self._pending_gains = True
             case SetControllerGain(gain_type=t, kp_milli=p, ki_milli=i, kd_milli=d):
-                self._gains = (t, *FACTORY_GAINS) if t == 0 else (t, p, i, d)
+                self._gains = (t, *FACTORY_GAINS) if t == GainType.FACTORY else (t, p, i, d)
             case SoundSequenceCommand(sequence=seq):
                 self.sounds.append(seq)
             case Sound(note=note, duration_ms=ms):
@@ -362,10 +364,7 @@ class KobukiSim:
         z = _clamp(round(rate_deg / GYRO_DIGIT_DEG_S), -32768, 32767)
         gyro = RawGyro(self._gyro_frame, tuple((0, 0, z) for _ in range(n)))
         self._gyro_frame = (self._gyro_frame + n) & 0xFF
-        items: list[
-            BasicSensorData | DockingIR | InertialSensor | CliffSensor | Current | RawGyro
-            | GeneralPurposeInput | HardwareVersion | FirmwareVersion | Udid | ControllerInfo
-        ] = [
+        items: list[Feedback] = [
             basic,
             DockingIR(0, 0, 0),
             inertial,

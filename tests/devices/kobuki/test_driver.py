@@ -10,8 +10,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from laserturret.config.mobile_base import MobileBaseConfig
 from laserturret.devices.kobuki.codec import BaseControl, ControllerInfo, encode_packet
-from laserturret.devices.kobuki.driver import LinkState, velocity_to_base_control
+from laserturret.devices.kobuki.driver import (
+    KobukiDriver,
+    LinkState,
+    velocity_to_base_control,
+)
 from laserturret.devices.kobuki.odometry import WHEELBASE_M, KobukiOdometry
 from laserturret.devices.mobile_base import BaseSound, Bumper, Cliff, MobileBase
 from laserturret.errors import (
@@ -24,7 +29,7 @@ from laserturret.errors import (
 from laserturret.sim.kobuki import wheel_speeds_mps
 from laserturret.sim.world import ROBOT_RADIUS_M
 
-from .conftest import Rig, RigFactory
+from .conftest import RigFactory
 
 STOP = BaseControl(0, 0)
 #: Wall-clock bound for waiting on link-state changes (never reached when healthy).
@@ -92,9 +97,6 @@ async def test_unsupported_firmware_is_refused(make_rig: RigFactory) -> None:
 
 
 async def test_missing_port_is_not_found() -> None:
-    from laserturret.config.mobile_base import MobileBaseConfig
-    from laserturret.devices.kobuki.driver import KobukiDriver
-
     d = KobukiDriver(MobileBaseConfig(), "/nonexistent/ttyKOBUKI")
     with pytest.raises(DeviceNotFoundError, match="ttyKOBUKI"):
         await d.start()
@@ -334,7 +336,3 @@ async def test_next_odometry_fails_when_link_is_lost(make_rig: RigFactory) -> No
     with pytest.raises((DeviceIOError, TimeoutError)):
         await waiter
     rig.sim.replug()
-
-
-def test_rig_type_is_exported() -> None:
-    assert Rig.__name__ == "Rig"

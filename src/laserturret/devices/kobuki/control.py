@@ -23,7 +23,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from laserturret.config.mobile_base import GoalControlConfig, MobileBaseConfig
-from laserturret.devices.mobile_base import MobileBase, Odometry, Pose2D
+from laserturret.devices.mobile_base import MobileBase, Pose2D
 from laserturret.errors import DeviceIOError, SafetyError
 
 #: dt assumed for the very first step, before two odometry stamps exist: 50 Hz.
@@ -113,7 +113,7 @@ ProgressCallback = Callable[[Progress], None]
 
 
 @dataclass(frozen=True, slots=True)
-class Command:
+class ControlOutput:
     """A controller output: body velocity and what it was computed from."""
 
     v_mps: float
@@ -135,7 +135,7 @@ class GoalController:
         self._turning = False
 
     def step(self, pose: Pose2D, goal: Point, dt: float, *, tolerance_m: float,
-             final: bool) -> Command:
+             final: bool) -> ControlOutput:
         """Velocity towards ``goal`` from ``pose`` (``odom``); decelerates if ``final``."""
         cfg = self._cfg
         dx, dy = goal[0] - pose.x_m, goal[1] - pose.y_m
@@ -149,13 +149,13 @@ class GoalController:
         w = _clip(self.angular.step(e, dt), -self._wmax, self._wmax)
         if self._turning:
             self.linear.reset()
-            return Command(0.0, w, d, e, True)
+            return ControlOutput(0.0, w, d, e, True)
         v_cap = self._vmax
         if final:
             # The speed from which the planned deceleration stops on the goal point.
             v_cap = min(v_cap, max(cfg.min_speed_mps, math.sqrt(2.0 * cfg.decel_mps2 * d)))
         v = _clip(self.linear.step(d, dt), 0.0, v_cap) * max(0.0, math.cos(e))
-        return Command(v, w, d, e, False)
+        return ControlOutput(v, w, d, e, False)
 
 
 def _stop(base: MobileBase) -> None:
@@ -191,9 +191,7 @@ async def follow_trajectory(
     ctl = GoalController(ctl_cfg, config.max_speed_mps, config.max_omega_radps)
     start_ns: int | None = None
     last_ns: int | None = None
-    odo: Odometry | None = None
     index = 0
-    d = math.inf
     try:
         while True:
             odo = await base.next_odometry()

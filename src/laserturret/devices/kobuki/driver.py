@@ -9,7 +9,8 @@ refuse a firmware major version other than 1.
 Like the official driver it answers every feedback packet with the Base Control in
 force, unless :meth:`KobukiDriver.command_velocity` already sent one since the last
 packet (a new command goes out at once, not at the next packet, to keep latency low).
-Everything runs in the protocol callback on the event loop: no thread, no blocking.
+Packets are handled in the protocol callback on the event loop, without blocking; only
+opening and closing the port run in the default executor (inside serial_asyncio_fast).
 
 Safety lives here: a bumper, cliff or wheel drop in a packet sends a stop in the same
 callback and latches; the command watchdog (``watchdog_s``, checked on every packet

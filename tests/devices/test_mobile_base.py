@@ -1,0 +1,20 @@
+"""The mobile-base role: the backend is chosen by the config string."""
+
+from __future__ import annotations
+
+from laserturret.config.mobile_base import MobileBaseConfig
+from laserturret.devices.kobuki.driver import KobukiDriver
+from laserturret.devices.mobile_base import SAFETY_CLEAR, MobileBase, create_mobile_base
+from laserturret.sim.kobuki import SimulatedKobukiBase
+
+
+def test_backend_kobuki_is_the_driver_on_the_port() -> None:
+    base = create_mobile_base(MobileBaseConfig(backend="kobuki", port="/dev/ttyX"))
+    assert type(base) is KobukiDriver and base.port == "/dev/ttyX"
+    assert isinstance(base, MobileBase)
+    assert base.safety == SAFETY_CLEAR and not base.connected and base.odometry is None
+
+
+def test_backend_sim_is_the_driver_on_a_simulator() -> None:
+    base = create_mobile_base(MobileBaseConfig(backend="sim"))
+    assert isinstance(base, SimulatedKobukiBase) and isinstance(base, MobileBase)
