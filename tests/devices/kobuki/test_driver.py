@@ -184,7 +184,8 @@ async def test_bumper_stops_latches_and_allows_backing_off(make_rig: RigFactory)
     with pytest.raises(SafetyError):
         d.command_velocity(-0.05, 0.0)
     d.clear_safety()
-    assert d.safety.reverse_only and not d.safety.latched
+    cleared = d.safety
+    assert cleared.reverse_only and not cleared.latched
     with pytest.raises(SafetyError, match="only reversing"):
         d.command_velocity(0.05, 0.0)
     for _ in range(30):
