@@ -233,3 +233,24 @@ def test_stream_with_junk_corruption_and_any_split(
     assert f.bad_checksum + f.truncated == corrupt
     if corrupt == 0:
         assert f.junk_bytes == junk
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.lists(st.lists(commands, min_size=1, max_size=3), min_size=2, max_size=3))
+def test_any_packets_split_at_every_offset(packets: list[list[object]]) -> None:
+    stream = b"".join(encode_packet(*p) for p in packets)  # type: ignore[arg-type]
+    for cut in range(len(stream) + 1):
+        f = PacketFinder()
+        out = f.feed(stream[:cut]) + f.feed(stream[cut:])
+        assert [decode_commands(p).items for p in out] == [tuple(p) for p in packets]
+        assert f.junk_bytes == f.bad_checksum == f.truncated == 0
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(feedback, min_size=1, max_size=4), st.data())
+def test_each_corrupted_byte_of_any_packet_is_rejected(items: list[object],
+                                                       data: st.DataObject) -> None:
+    wire = bytearray(encode_packet(*items))  # type: ignore[arg-type]
+    i = data.draw(st.sampled_from([0, 1, *range(3, len(wire))]))
+    wire[i] ^= data.draw(st.integers(1, 255))
+    assert PacketFinder().feed(bytes(wire)) == []
