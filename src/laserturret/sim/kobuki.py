@@ -192,7 +192,7 @@ class KobukiSim:
         self._plug()
         self._task = asyncio.get_running_loop().create_task(self._run(), name="kobuki-sim")
         self._log.info("kobuki sim started", path=self.path, pacing=self._pacing.value,
-                  firmware=".".join(map(str, self._firmware)))
+                       firmware=".".join(map(str, self._firmware)))
 
     async def close(self) -> None:
         """Stop streaming and remove the pty (and its symlink)."""

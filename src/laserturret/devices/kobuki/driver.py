@@ -528,8 +528,9 @@ class KobukiDriver:
             raise DeviceTimeoutError(
                 f"kobuki on {self.port}: no answer to the version/UDID requests"
             ) from err
-        self._log.info("kobuki identified", port=self.port, hardware=str(self.hardware_version),
-                  firmware=str(self.firmware_version), udid=str(self.udid))
+        self._log.info("kobuki identified", port=self.port,
+                       hardware=str(self.hardware_version),
+                       firmware=str(self.firmware_version), udid=str(self.udid))
 
     async def _drop_transport(self) -> None:
         t, link = self._transport, self._link
@@ -577,7 +578,7 @@ class KobukiDriver:
                 if self._state is LinkState.RUNNING:
                     if loop.time() - self._last_feedback_s > FEEDBACK_TIMEOUT_S:
                         self._log.warning("kobuki feedback timeout", port=self.port,
-                                     timeout_s=FEEDBACK_TIMEOUT_S)
+                                          timeout_s=FEEDBACK_TIMEOUT_S)
                         self._lose_link()
                     else:
                         self._check_watchdog(self._clock())
