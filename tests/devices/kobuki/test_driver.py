@@ -96,6 +96,13 @@ async def test_unsupported_firmware_is_refused(make_rig: RigFactory) -> None:
     assert rig.driver.state is LinkState.CLOSED
 
 
+async def test_older_firmware_runs_without_gain_request(make_rig: RigFactory) -> None:
+    rig = await make_rig(firmware=(1, 1, 4))
+    assert str(rig.driver.firmware_version) == "1.1.4"
+    assert rig.driver.controller_info is None  # gains need firmware 1.2
+    assert rig.driver.connected
+
+
 async def test_missing_port_is_not_found() -> None:
     d = KobukiDriver(MobileBaseConfig(), "/nonexistent/ttyKOBUKI")
     with pytest.raises(DeviceNotFoundError, match="ttyKOBUKI"):

@@ -91,6 +91,8 @@ RECONNECT_MAX_S = 2.0
 CLOSE_TIMEOUT_S = 1.0
 #: The only firmware major version the official driver (and this one) runs.
 SUPPORTED_FIRMWARE_MAJOR = 1
+#: Versions the official driver recommends; others run with a warning.
+RECOMMENDED_FIRMWARE = ((1, 1, 4), (1, 2, 0))
 #: Below these |v| and |omega| the official driver treats a component as zero.
 EPS_V_MPS = 1e-4
 EPS_OMEGA_RADPS = 1e-4
@@ -528,6 +530,10 @@ class KobukiDriver:
             raise DeviceTimeoutError(
                 f"kobuki on {self.port}: no answer to the version/UDID requests"
             ) from err
+        fw = self.firmware_version
+        if fw is not None and (fw.major, fw.minor, fw.patch) not in RECOMMENDED_FIRMWARE:
+            self._log.warning("kobuki firmware not one of the recommended", firmware=str(fw),
+                              recommended=[".".join(map(str, v)) for v in RECOMMENDED_FIRMWARE])
         self._log.info("kobuki identified", port=self.port,
                        hardware=str(self.hardware_version),
                        firmware=str(self.firmware_version), udid=str(self.udid))
