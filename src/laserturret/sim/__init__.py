@@ -1,1 +1,1 @@
-"""Simulators: the device side of the real protocols."""
+"""Simulators: the device side of the real protocols, at the pty or GATT level."""

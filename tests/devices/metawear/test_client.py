@@ -11,7 +11,6 @@ import itertools
 from collections.abc import AsyncIterator
 
 import pytest
-import structlog
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -82,12 +81,6 @@ async def wait_state(events: AsyncIterator[LinkEvent], state: LinkState) -> list
             if ev.state is state:
                 return seen
     raise AssertionError(f"link events ended before {state}: {seen}")
-
-
-@pytest.fixture(autouse=True)
-def fresh_logging() -> None:
-    # A CLI test may have configured structlog onto its own, now closed, stream.
-    structlog.reset_defaults()
 
 
 @pytest.fixture(autouse=True)
