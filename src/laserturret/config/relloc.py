@@ -1,14 +1,45 @@
-"""Configuration of relative localization."""
+"""Configuration of relative localization (pairing, solver, acceptance)."""
 
 from __future__ import annotations
 
-from pydantic import Field
+from typing import Literal
+
+from pydantic import Field, model_validator
 
 from laserturret.config._model import Section
 
 
 class RellocConfig(Section):
-    """Relloc acceptance and solver settings."""
+    """Relloc acceptance, pairing and solver settings (see ``docs/relloc.md``)."""
 
     threshold_deg: float = Field(10.0, gt=0.0, description="accept below this mean angle")
     min_pairs: int = Field(50, ge=5)
+    min_span_deg: float = Field(
+        8.0, ge=0.0, lt=180.0, description="degenerate if the dots span less, seen from the eyes"
+    )
+    loss: Literal["linear", "soft_l1", "cauchy"] = Field(
+        "cauchy", description="robust loss on the per-pair angle"
+    )
+    loss_scale_deg: float = Field(4.0, gt=0.0, description="angle where the loss turns robust")
+    outlier_deg: float = Field(
+        20.0, gt=0.0, description="pairs farther than this from the fit count as outliers"
+    )
+    yaw_grid: int = Field(36, ge=4, le=720, description="yaw samples for the closed-form starts")
+    starts: int = Field(3, ge=1, le=16, description="best grid starts refined by the solver")
+    max_iterations: int = Field(40, ge=1, le=1000)
+    lag_min_s: float = Field(-0.3, ge=-2.0, le=0.0, description="most the user may lead")
+    lag_max_s: float = Field(0.6, ge=0.0, le=2.0, description="most the user may trail")
+    lag_alpha: float = Field(
+        0.001, gt=0.0, lt=0.5, description="F-test level a lag must pass to be kept"
+    )
+    lag_effective_fraction: float = Field(
+        0.1, gt=0.0, le=1.0, description="independent fraction of pairs (arm motion is smooth)"
+    )
+    buffer_capacity: int = Field(1024, ge=16, le=1_000_000, description="ring size per stream")
+    max_gap_s: float = Field(0.1, gt=0.0, description="no pair across a longer gap in dots")
+
+    @model_validator(mode="after")
+    def _lag_range(self) -> RellocConfig:
+        if self.lag_min_s > self.lag_max_s:
+            raise ValueError("lag_min_s must not exceed lag_max_s")
+        return self

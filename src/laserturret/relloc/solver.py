@@ -1,0 +1,615 @@
+"""The relloc solver: the pose of ``base_frame`` in ``human_footprint`` from pairs.
+
+Input: pairs of a pointing ray in ``human_footprint`` (origin at the eyes, any
+non-zero direction) and the laser dot in ``base_frame``, metres, optionally with the
+ray's time in seconds. Output: ``Pose4`` with ``p_human = Rz(yaw) p_base + t``
+minimising the mean unsigned angle between each ray and the ray from the same origin
+to the transformed dot (thesis eqs. 1.20, 1.21).
+
+What differs from the published method (BFGS, numeric gradients, zero start):
+
+* **Starts over yaw.** The IMU's yaw origin is arbitrary, so a zero start can land
+  in the wrong basin. For a fixed yaw the translation minimising the summed squared
+  point-to-ray distance is linear least squares; a yaw grid with that closed-form
+  translation costs O(N + grid) and gives starts close to the optimum.
+* **Levenberg-Marquardt with analytic derivatives.** Each pair's error is the
+  2-vector in the tangent plane of the ray whose length is the angle, so the
+  Gauss-Newton matrix is well defined at zero residual and the exact gradient of the
+  angle cost is used for the step.
+* **A robust loss** (Cauchy or soft-L1 on the angle, scale from config) so glances
+  away cannot drag the pose.
+* **The lag** between the dot and the arm as a fifth parameter (the dot path is
+  re-interpolated at ``t - lag`` with a C1 cubic Hermite spline, so the derivative is
+  exact), kept only if it passes an F-test against the lag-0 fit.
+* **Quality**: mean angle, standard deviations from the Gauss-Newton covariance,
+  pairs used/rejected/outliers, and an accept/reject reason.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import functools
+import math
+import time
+from collections.abc import Callable
+from concurrent.futures import Executor
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.special import fdtrc  # type: ignore[import-untyped]  # scipy ships no stubs
+
+from laserturret.config.relloc import RellocConfig
+from laserturret.errors import RellocError
+from laserturret.geometry.frames import Pose4, wrap_angle
+
+FloatArray = NDArray[np.float64]
+
+# Parameter layout of the full vector; a mask selects the free ones.
+_TX, _TY, _TZ, _YAW, _LAG = range(5)
+
+# LM damping: start small (the grid start is near the optimum); grow fast on a failed
+# step, shrink on success; give up when the damping makes steps vanish.
+_LAMBDA_START = 1e-3
+_LAMBDA_UP = 4.0
+_LAMBDA_DOWN = 1.0 / 3.0
+_LAMBDA_MAX = 1e10
+# Stop when a step moves no parameter more than this (metres / radians / seconds:
+# far below any physical resolution), or the cost falls by less than this fraction.
+_STEP_TOL = 1e-7
+_COST_RTOL = 1e-7
+# Each grid start gets this many iterations; only the best one is run to the end.
+_PROBE_ITERATIONS = 2
+# Below this sine the tangent error has no direction and angle/sine is taken as 1.
+_TINY_SINE = 1e-14
+# Lag values tried (with the lag-0 pose) before the lag is refined jointly.
+_LAG_SCAN = 5
+# The inverse Gauss-Newton matrix is meaningless above this condition number.
+_MAX_CONDITION = 1e12
+
+
+class RellocReason(Enum):
+    """Why a relloc estimate was accepted or rejected."""
+
+    ACCEPTED = "accepted"
+    RESIDUAL_TOO_HIGH = "residual above the threshold"
+    TOO_FEW_PAIRS = "too few usable pairs"
+    DEGENERATE_GEOMETRY = "the dots span too small an angle from the user"
+
+
+@dataclass(frozen=True, slots=True)
+class RellocResult:
+    """A relloc estimate and its quality.
+
+    ``pose`` is the pose of ``base_frame`` in ``human_footprint`` (None when there
+    were too few pairs to try). ``residual_deg`` is eq. 1.20, the mean angle over all
+    used pairs. ``lag_s`` is how long the arm trails the dot (negative: leads),
+    relative to the times the pairs were built with; 0 unless the lag passed the
+    test. Sigmas come from the Gauss-Newton covariance of the fit (they assume
+    independent errors, so they are optimistic for slowly drifting ones).
+    """
+
+    pose: Pose4 | None
+    residual_deg: float
+    accepted: bool
+    reason: RellocReason
+    n_pairs: int
+    n_rejected: int
+    n_outliers: int
+    lag_s: float
+    sigma_tx_m: float
+    sigma_ty_m: float
+    sigma_yaw_rad: float
+    span_deg: float
+    solve_ms: float
+    iterations: int
+
+
+@dataclass(frozen=True, slots=True)
+class _Path:
+    """The dot path for re-interpolation with a C1 cubic Hermite spline.
+
+    ``t_s`` are the strictly increasing knot times; row ``k`` of ``segments`` holds
+    segment ``k``'s four Hermite control vectors ``[p_k, h m_k, p_k+1, h m_k+1]``
+    (``h`` the segment length, ``m`` central-difference tangents) so one fancy index
+    fetches everything a query needs.
+    """
+
+    t_s: FloatArray
+    segments: FloatArray
+
+    @staticmethod
+    def build(t_s: FloatArray, p: FloatArray) -> _Path:
+        order = np.argsort(t_s, kind="stable")
+        t, q = t_s[order], p[order]
+        keep = np.concatenate(([True], np.diff(t) > 0.0))
+        t, q = t[keep], q[keep]
+        if len(t) < 2:
+            return _Path(t, np.tile(q[:1], (1, 4)) * [[1, 1, 1, 0, 0, 0, 1, 1, 1, 0, 0, 0]])
+        m = np.gradient(q, t, axis=0)
+        h = np.diff(t)[:, None]
+        seg = np.hstack((q[:-1], h * m[:-1], q[1:], h * m[1:]))
+        return _Path(t, seg)
+
+    def at(self, s: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Positions and time derivatives ``(N, 3)`` at times ``s``; held outside the path."""
+        t = self.t_s
+        if len(t) < 2:
+            return np.broadcast_to(self.segments[0, :3], (len(s), 3)).copy(), np.zeros((len(s), 3))
+        k = np.minimum(np.maximum(np.searchsorted(t, s, side="right") - 1, 0), len(t) - 2)
+        t0 = np.take(t, k)
+        h = np.take(t, k + 1) - t0
+        u = np.minimum(np.maximum((s - t0) / h, 0.0), 1.0)
+        u2 = u * u
+        u3 = u2 * u
+        seg = np.take(self.segments, k, axis=0).reshape(-1, 4, 3)
+        basis = np.column_stack((2 * u3 - 3 * u2 + 1, u3 - 2 * u2 + u, 3 * u2 - 2 * u3, u3 - u2))
+        dbasis = np.column_stack((6 * (u2 - u), 3 * u2 - 4 * u + 1, 6 * (u - u2), 3 * u2 - 2 * u))
+        dbasis /= h[:, None]
+        dbasis[(s < t[0]) | (s > t[-1])] = 0.0
+        pos = np.einsum("nk,nkj->nj", basis, seg)
+        vel = np.einsum("nk,nkj->nj", dbasis, seg)
+        return pos, vel
+
+
+def _loss_weights(kind: str, z: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """``rho(z)`` and ``rho'(z)`` for ``z = (angle/scale)^2``."""
+    if kind == "linear":
+        return z, np.ones_like(z)
+    if kind == "soft_l1":
+        r = np.sqrt(1.0 + z)
+        return 2.0 * (r - 1.0), 1.0 / r
+    return np.log1p(z), 1.0 / (1.0 + z)
+
+
+class _Problem:
+    """The prepared pairs and the cost, its gradient and Gauss-Newton matrix.
+
+    Arrays are kept as separate ``(N,)`` components: on a few hundred pairs numpy's
+    per-call overhead dominates, and 1-D ufuncs are the cheapest calls it has.
+    """
+
+    def __init__(
+        self,
+        origins: FloatArray,
+        directions: FloatArray,
+        dots: FloatArray,
+        t_s: FloatArray | None,
+        path: _Path | None,
+        loss: str,
+        scale_rad: float,
+    ) -> None:
+        self.o = origins
+        self.d = directions
+        self.dots = dots
+        self.t = t_s
+        self.path = path
+        self.loss = loss
+        self.scale2 = scale_rad * scale_rad
+        self.n = len(origins)
+        # A fixed orthonormal tangent basis (u1, u2) of every ray direction.
+        helper = np.where(np.abs(directions[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+        u1 = np.cross(directions, helper)
+        u1 /= np.linalg.norm(u1, axis=1, keepdims=True)
+        u2 = np.cross(directions, u1)
+        self._u1 = tuple(np.ascontiguousarray(u1[:, i]) for i in range(3))
+        self._u2 = tuple(np.ascontiguousarray(u2[:, i]) for i in range(3))
+        self._d = tuple(np.ascontiguousarray(directions[:, i]) for i in range(3))
+        self._o = tuple(np.ascontiguousarray(origins[:, i]) for i in range(3))
+        self._p = tuple(np.ascontiguousarray(dots[:, i]) for i in range(3))
+
+    def dots_at(self, x: FloatArray, lag_free: bool) -> tuple[FloatArray, FloatArray | None]:
+        """The dots ``(N, 3)`` at ``t - lag`` and their time derivatives (None if unused)."""
+        if self.path is None or self.t is None or (not lag_free and x[_LAG] == 0.0):
+            return self.dots, None
+        return self.path.at(self.t - float(x[_LAG]))
+
+    def _components(
+        self, x: FloatArray, lag_free: bool
+    ) -> tuple[tuple[FloatArray, ...], tuple[FloatArray, ...] | None, FloatArray, FloatArray,
+               FloatArray]:
+        """Dot and velocity components, and ``q`` = transformed dot minus origin."""
+        if self.path is None or self.t is None or (not lag_free and x[_LAG] == 0.0):
+            p: tuple[FloatArray, ...] = self._p
+            v = None
+        else:
+            pa, va = self.path.at(self.t - float(x[_LAG]))
+            p = (pa[:, 0], pa[:, 1], pa[:, 2])
+            v = (va[:, 0], va[:, 1], va[:, 2])
+        c, s = math.cos(x[_YAW]), math.sin(x[_YAW])
+        ox, oy, oz = self._o
+        qx = c * p[0] - s * p[1] + (x[_TX] - ox)
+        qy = s * p[0] + c * p[1] + (x[_TY] - oy)
+        qz = p[2] + (x[_TZ] - oz)
+        return p, v, qx, qy, qz
+
+    def angles(self, x: FloatArray, lag_free: bool) -> FloatArray:
+        """The per-pair angle (radians) between each ray and the ray to its dot."""
+        _, _, qx, qy, qz = self._components(x, lag_free)
+        (u1x, u1y, u1z), (u2x, u2y, u2z), (dx, dy, dz) = self._u1, self._u2, self._d
+        a = u1x * qx + u1y * qy + u1z * qz
+        b = u2x * qx + u2y * qy + u2z * qz
+        c = dx * qx + dy * qy + dz * qz
+        return np.asarray(np.arctan2(np.hypot(a, b), c))
+
+    def cost(self, x: FloatArray, lag_free: bool) -> float:
+        """Half the robust cost, ``scale^2 / 2 * sum rho((angle/scale)^2)``."""
+        th = self.angles(x, lag_free)
+        rho, _ = _loss_weights(self.loss, th * th / self.scale2)
+        return 0.5 * self.scale2 * float(rho.sum())
+
+    def linearize(
+        self, x: FloatArray, free: list[int]
+    ) -> tuple[float, FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Half the robust cost, its gradient, the Gauss-Newton matrix, angles, weights.
+
+        The gradient is exact. The matrix is ``sum w J^T J`` with ``J`` the Jacobian of
+        the tangent-plane error ``(u1 . q/|q|, u2 . q/|q|)``, which is the angle to first
+        order and, unlike the angle, smooth at zero.
+        """
+        p, v, qx, qy, qz = self._components(x, _LAG in free)
+        (u1x, u1y, u1z), (u2x, u2y, u2z), (dx, dy, dz) = self._u1, self._u2, self._d
+        r = 1.0 / np.sqrt(qx * qx + qy * qy + qz * qz)
+        qhx, qhy, qhz = qx * r, qy * r, qz * r
+        a = u1x * qhx + u1y * qhy + u1z * qhz
+        b = u2x * qhx + u2y * qhy + u2z * qhz
+        c = dx * qhx + dy * qhy + dz * qhz
+        sin = np.hypot(a, b)
+        th = np.arctan2(sin, c)
+        k = np.where(sin > _TINY_SINE, th / np.maximum(sin, _TINY_SINE), 1.0)
+        rho, w = _loss_weights(self.loss, th * th / self.scale2)
+        # d(a, b)/dq = (u - (u . q^) q^) / |q| for u = u1, u2.
+        jq = (
+            ((u1x - a * qhx) * r, (u1y - a * qhy) * r, (u1z - a * qhz) * r),
+            ((u2x - b * qhx) * r, (u2y - b * qhy) * r, (u2z - b * qhz) * r),
+        )
+        # w times the exact gradient of angle^2/2 in q: -(angle/sin)(d - cos q^)/|q|.
+        f = -(w * k * r)
+        gq = (f * (dx - c * qhx), f * (dy - c * qhy), f * (dz - c * qhz))
+        cy, sy = math.cos(x[_YAW]), math.sin(x[_YAW])
+        jac = np.empty((2 * self.n, len(free)))
+        g = np.empty(len(free))
+        n = self.n
+        for col, j in enumerate(free):
+            if j == _YAW:
+                vx, vy = -sy * p[0] - cy * p[1], cy * p[0] - sy * p[1]
+                jac[:n, col] = jq[0][0] * vx + jq[0][1] * vy
+                jac[n:, col] = jq[1][0] * vx + jq[1][1] * vy
+                g[col] = float((gq[0] * vx + gq[1] * vy).sum())
+            elif j == _LAG:
+                assert v is not None
+                lx, ly = sy * v[1] - cy * v[0], -sy * v[0] - cy * v[1]
+                jac[:n, col] = jq[0][0] * lx + jq[0][1] * ly - jq[0][2] * v[2]
+                jac[n:, col] = jq[1][0] * lx + jq[1][1] * ly - jq[1][2] * v[2]
+                g[col] = float((gq[0] * lx + gq[1] * ly - gq[2] * v[2]).sum())
+            else:
+                jac[:n, col] = jq[0][j]
+                jac[n:, col] = jq[1][j]
+                g[col] = float(gq[j].sum())
+        w2 = np.concatenate((w, w))
+        h = (jac * w2[:, None]).T @ jac
+        return 0.5 * self.scale2 * float(rho.sum()), g, h, th, w
+
+    def q_vectors(self, x: FloatArray) -> FloatArray:
+        """``(N, 3)`` vectors from each ray origin to its transformed dot."""
+        _, _, qx, qy, qz = self._components(x, False)
+        return np.column_stack((qx, qy, qz))
+
+
+@dataclass(frozen=True, slots=True)
+class _Fit:
+    x: FloatArray
+    cost: float
+    g: FloatArray
+    h: FloatArray
+    angles: FloatArray
+    weights: FloatArray
+    free: list[int]
+    iterations: int
+    lam: float
+
+
+def _levenberg_marquardt(
+    prob: _Problem,
+    x0: FloatArray,
+    free: list[int],
+    lag_bounds: tuple[float, float],
+    max_iterations: int,
+    resume: _Fit | None = None,
+) -> _Fit:
+    """Minimise the robust cost over the ``free`` parameters from ``x0`` (or ``resume``)."""
+    if resume is not None:
+        x, cost, g, h, th, w, lam = (resume.x, resume.cost, resume.g, resume.h, resume.angles,
+                                     resume.weights, resume.lam)
+        done = resume.iterations
+    else:
+        x = x0.copy()
+        cost, g, h, th, w = prob.linearize(x, free)
+        lam, done = _LAMBDA_START, 0
+    it = 0
+    while it < max_iterations:
+        it += 1
+        diag = np.diag(h)
+        floor = 1e-12 * max(float(diag.max()), 1e-300)
+        try:
+            step = np.linalg.solve(h + lam * np.diag(np.maximum(diag, floor)), -g)
+        except np.linalg.LinAlgError:
+            break
+        xn = x.copy()
+        xn[free] += step
+        if _LAG in free:
+            xn[_LAG] = min(max(xn[_LAG], lag_bounds[0]), lag_bounds[1])
+        trial = prob.linearize(xn, free)
+        if trial[0] < cost:
+            moved = float(np.max(np.abs(xn - x)))
+            drop = cost - trial[0]
+            x = xn
+            cost, g, h, th, w = trial
+            lam = max(lam * _LAMBDA_DOWN, 1e-12)
+            if moved < _STEP_TOL or drop <= _COST_RTOL * cost:
+                break
+        else:
+            lam *= _LAMBDA_UP
+            if lam > _LAMBDA_MAX or float(np.max(np.abs(step))) < _STEP_TOL:
+                break
+    return _Fit(x, cost, g, h, th, w, free, done + it, lam)
+
+
+def _grid_starts(
+    prob: _Problem, fix_z_m: float | None, grid: int, starts: int
+) -> list[FloatArray]:
+    """Start poses: yaw grid, each with the closed-form least-squares translation.
+
+    For a fixed yaw, ``t`` minimises ``sum |(I - d d^T)(Rz p + t - o)|^2``; the
+    normal matrix ``sum (I - d d^T)`` does not depend on the yaw and the right-hand
+    side is ``cos(yaw) A + sin(yaw) B + C``, so the whole grid costs O(N + grid).
+    """
+    d, p, o = prob.d, prob.dots, prob.o
+
+    def msum(vecs: FloatArray) -> FloatArray:
+        return np.asarray(vecs.sum(axis=0) - d.T @ np.einsum("ij,ij->i", d, vecs))
+
+    s_mat = prob.n * np.eye(3) - d.T @ d
+    zeros = np.zeros(len(p))
+    a_vec = msum(np.column_stack((p[:, 0], p[:, 1], zeros)))
+    b_vec = msum(np.column_stack((-p[:, 1], p[:, 0], zeros)))
+    c_vec = msum(np.column_stack((zeros, zeros, p[:, 2]))) - msum(o)
+    yaws = np.linspace(-math.pi, math.pi, grid, endpoint=False)
+    rhs = -(np.outer(np.cos(yaws), a_vec) + np.outer(np.sin(yaws), b_vec) + c_vec)  # (K, 3)
+    if fix_z_m is None:
+        t = np.linalg.lstsq(s_mat, rhs.T, rcond=None)[0].T
+    else:
+        rhs2 = rhs[:, :2] - s_mat[:2, 2] * fix_z_m
+        txy = np.linalg.lstsq(s_mat[:2, :2], rhs2.T, rcond=None)[0].T
+        t = np.column_stack((txy, np.full(grid, fix_z_m)))
+    # Mean angle of every grid pose at once: (K, N, 3).
+    cy, sy = np.cos(yaws)[:, None], np.sin(yaws)[:, None]
+    q = np.empty((grid, len(p), 3))
+    q[:, :, 0] = cy * p[:, 0] - sy * p[:, 1] + t[:, :1] - o[:, 0]
+    q[:, :, 1] = sy * p[:, 0] + cy * p[:, 1] + t[:, 1:2] - o[:, 1]
+    q[:, :, 2] = p[:, 2] + t[:, 2:3] - o[:, 2]
+    qn = np.linalg.norm(q, axis=2)
+    cos = np.clip(np.einsum("kij,ij->ki", q, d) / qn, -1.0, 1.0)
+    score = np.arccos(cos).mean(axis=1)
+    local = np.flatnonzero((score <= np.roll(score, 1)) & (score <= np.roll(score, -1)))
+    order = local[np.argsort(score[local])]
+    rest = np.setdiff1d(np.argsort(score), order, assume_unique=True)
+    chosen = np.concatenate((order, rest))[:starts]
+    return [np.array([t[k, 0], t[k, 1], t[k, 2], yaws[k], 0.0]) for k in chosen]
+
+
+def _clean(
+    origins: ArrayLike, directions: ArrayLike, dots: ArrayLike, t_s: ArrayLike | None
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray | None, int]:
+    """Validated float arrays without unusable rows, and how many rows were dropped."""
+    o = np.asarray(origins, dtype=np.float64)
+    d = np.asarray(directions, dtype=np.float64)
+    p = np.asarray(dots, dtype=np.float64)
+    for name, arr in (("origins", o), ("directions", d), ("dots", p)):
+        if arr.ndim != 2 or arr.shape[1] != 3:
+            raise RellocError(f"{name} must have shape (N, 3), got {arr.shape}")
+    if not (len(o) == len(d) == len(p)):
+        raise RellocError(f"origins, directions and dots differ in length: {len(o)}, {len(d)}, "
+                          f"{len(p)}")
+    t = None if t_s is None else np.asarray(t_s, dtype=np.float64).reshape(-1)
+    if t is not None and len(t) != len(o):
+        raise RellocError(f"t_s has {len(t)} entries for {len(o)} pairs")
+    dn = np.linalg.norm(d, axis=1)
+    ok = np.isfinite(o).all(1) & np.isfinite(d).all(1) & np.isfinite(p).all(1) & (dn > 1e-12)
+    if t is not None:
+        ok &= np.isfinite(t)
+    rejected = int(len(o) - ok.sum())
+    d = d[ok] / dn[ok, None]
+    o, p = o[ok], p[ok]
+    if t is not None:
+        t = t[ok]
+        order = np.argsort(t, kind="stable")
+        o, d, p, t = o[order], d[order], p[order], t[order]
+    return o, d, p, t, rejected
+
+
+def _span_deg(prob: _Problem, x: FloatArray) -> float:
+    """Angular extent of the fitted dots seen from the ray origins (degrees).
+
+    Twice the 95th-percentile angle from the mean direction: robust to a few stray
+    pairs, and equal to the full angle for a symmetric spread.
+    """
+    q = prob.q_vectors(x)
+    u = q / np.linalg.norm(q, axis=1, keepdims=True)
+    mean = u.mean(axis=0)
+    norm = float(np.linalg.norm(mean))
+    if norm < 1e-9:
+        return 180.0
+    ang = np.arccos(np.clip(u @ (mean / norm), -1.0, 1.0))
+    return float(np.degrees(2.0 * np.percentile(ang, 95.0)))
+
+
+def solve_relloc(
+    origins: ArrayLike,
+    directions: ArrayLike,
+    dots: ArrayLike,
+    t_s: ArrayLike | None = None,
+    *,
+    config: RellocConfig | None = None,
+    fix_z_m: float | None = None,
+    estimate_lag: bool = True,
+    dot_path: tuple[ArrayLike, ArrayLike] | None = None,
+) -> RellocResult:
+    """Estimate the pose of ``base_frame`` in ``human_footprint`` from pairs.
+
+    Args:
+        origins: ``(N, 3)`` ray origins in ``human_footprint`` (metres).
+        directions: ``(N, 3)`` ray directions, any non-zero length.
+        dots: ``(N, 3)`` laser dots in ``base_frame`` (metres) paired with each ray.
+        t_s: ``(N,)`` ray times (seconds); needed to estimate the lag.
+        config: solver and acceptance settings (defaults: ``RellocConfig()``).
+        fix_z_m: hold ``tz`` at this value (both frames on the floor: 0).
+        estimate_lag: try the lag within the configured range (needs ``t_s``).
+        dot_path: ``(times (M,), dots (M, 3))`` to re-interpolate the dot at
+            ``t - lag``; default: the paired dots themselves at ``t_s``.
+
+    Rows with a non-finite value or a zero direction are skipped and counted.
+
+    Raises:
+        RellocError: arrays of the wrong shape or length.
+    """
+    cfg = config or RellocConfig()
+    start_ns = time.perf_counter_ns()
+    o, d, p, t, rejected = _clean(origins, directions, dots, t_s)
+    n = len(o)
+    if n < max(cfg.min_pairs, 5):
+        return RellocResult(None, math.nan, False, RellocReason.TOO_FEW_PAIRS, n, rejected, 0,
+                            0.0, math.nan, math.nan, math.nan, 0.0,
+                            (time.perf_counter_ns() - start_ns) / 1e6, 0)
+    lag_on = estimate_lag and t is not None and cfg.lag_max_s > cfg.lag_min_s
+    path: _Path | None = None
+    if lag_on and t is not None:
+        if dot_path is None:
+            path = _Path.build(t, p)
+        else:
+            pt = np.asarray(dot_path[0], dtype=np.float64).reshape(-1)
+            pp = np.asarray(dot_path[1], dtype=np.float64).reshape(-1, 3)
+            good = np.isfinite(pt) & np.isfinite(pp).all(1)
+            path = _Path.build(pt[good], pp[good])
+        lag_on = len(path.t_s) >= 2
+    prob = _Problem(o, d, p, t, path, cfg.loss, math.radians(cfg.loss_scale_deg))
+    base_free = [_TX, _TY, _YAW] if fix_z_m is not None else [_TX, _TY, _TZ, _YAW]
+    bounds = (cfg.lag_min_s, cfg.lag_max_s)
+
+    probes = [
+        _levenberg_marquardt(prob, x0, base_free, bounds, _PROBE_ITERATIONS)
+        for x0 in _grid_starts(prob, fix_z_m, cfg.yaw_grid, cfg.starts)
+    ]
+    lead = min(probes, key=lambda f: f.cost)
+    best = _levenberg_marquardt(prob, lead.x, base_free, bounds, cfg.max_iterations, lead)
+    iterations = sum(f.iterations for f in probes) + best.iterations - lead.iterations
+    if lag_on:
+        lag_fit = _fit_lag(prob, best, bounds, cfg)
+        iterations += lag_fit.iterations
+        if _lag_significant(best, lag_fit, n, cfg):
+            best = lag_fit
+    return _result(prob, best, cfg, rejected, iterations, start_ns)
+
+
+def _fit_lag(prob: _Problem, fit0: _Fit, bounds: tuple[float, float], cfg: RellocConfig) -> _Fit:
+    """The joint pose-and-lag fit, started at the best lag of a scan with the lag-0 pose."""
+    lags = np.linspace(bounds[0], bounds[1], _LAG_SCAN)
+    x = fit0.x.copy()
+    scan = []
+    for lag in lags:
+        x[_LAG] = lag
+        scan.append(prob.cost(x, True))
+    x[_LAG] = float(lags[int(np.argmin(scan))])
+    return _levenberg_marquardt(prob, x, [*fit0.free, _LAG], bounds, cfg.max_iterations)
+
+
+def _lag_significant(fit0: _Fit, fit1: _Fit, n: int, cfg: RellocConfig) -> bool:
+    """F-test: does the lag lower the cost more than noise fitting would?
+
+    Each pair gives two error components, but a smooth arm makes neighbouring pairs
+    alike, so only ``lag_effective_fraction`` of them count as independent.
+    """
+    if fit1.cost >= fit0.cost:
+        return False
+    dof = cfg.lag_effective_fraction * 2.0 * n - len(fit1.free)
+    if dof < 1.0:
+        return False
+    f_stat = (fit0.cost - fit1.cost) / max(fit1.cost / dof, 1e-300)
+    return float(fdtrc(1.0, dof, f_stat)) < cfg.lag_alpha
+
+
+def _result(
+    prob: _Problem, fit: _Fit, cfg: RellocConfig, rejected: int, iterations: int, start_ns: int
+) -> RellocResult:
+    x = fit.x
+    th = fit.angles
+    residual_deg = float(np.degrees(th.mean()))
+    free = fit.free
+    h = fit.h
+    sig = {j: math.nan for j in (_TX, _TY, _YAW)}
+    degenerate = not np.all(np.isfinite(h)) or np.linalg.cond(h) > _MAX_CONDITION
+    if not degenerate:
+        w = fit.weights
+        dof = max(2.0 * float(w.sum()) - len(free), 1.0)
+        s2 = float((w * th * th).sum()) / dof
+        cov = s2 * np.linalg.inv(h)
+        for j in sig:
+            sig[j] = math.sqrt(max(float(cov[free.index(j), free.index(j)]), 0.0))
+    span = _span_deg(prob, x)
+    if degenerate or span < cfg.min_span_deg:
+        reason = RellocReason.DEGENERATE_GEOMETRY
+    elif residual_deg >= cfg.threshold_deg:
+        reason = RellocReason.RESIDUAL_TOO_HIGH
+    else:
+        reason = RellocReason.ACCEPTED
+    pose = Pose4(float(x[_TX]), float(x[_TY]), float(x[_TZ]), wrap_angle(float(x[_YAW])))
+    n_out = int((th > math.radians(cfg.outlier_deg)).sum())
+    return RellocResult(
+        pose=pose,
+        residual_deg=residual_deg,
+        accepted=reason is RellocReason.ACCEPTED,
+        reason=reason,
+        n_pairs=prob.n,
+        n_rejected=rejected,
+        n_outliers=n_out,
+        lag_s=float(x[_LAG]),
+        sigma_tx_m=sig[_TX],
+        sigma_ty_m=sig[_TY],
+        sigma_yaw_rad=sig[_YAW],
+        span_deg=span,
+        solve_ms=(time.perf_counter_ns() - start_ns) / 1e6,
+        iterations=iterations,
+    )
+
+
+def submit_solve(
+    origins: ArrayLike,
+    directions: ArrayLike,
+    dots: ArrayLike,
+    t_s: ArrayLike | None = None,
+    *,
+    config: RellocConfig | None = None,
+    fix_z_m: float | None = None,
+    estimate_lag: bool = True,
+    dot_path: tuple[ArrayLike, ArrayLike] | None = None,
+    executor: Executor | None = None,
+) -> asyncio.Future[RellocResult]:
+    """Start :func:`solve_relloc` in ``executor`` (default: the loop's) and return its future.
+
+    Must be called from the running event loop. The arrays are copied first, so the
+    caller may keep filling its buffers while the solve runs.
+    """
+    loop = asyncio.get_running_loop()
+    fn: Callable[[], RellocResult] = functools.partial(
+        solve_relloc,
+        np.array(origins, dtype=np.float64),
+        np.array(directions, dtype=np.float64),
+        np.array(dots, dtype=np.float64),
+        None if t_s is None else np.array(t_s, dtype=np.float64),
+        config=config,
+        fix_z_m=fix_z_m,
+        estimate_lag=estimate_lag,
+        dot_path=None if dot_path is None else (np.array(dot_path[0]), np.array(dot_path[1])),
+    )
+    return loop.run_in_executor(executor, fn)
