@@ -1,0 +1,219 @@
+"""The relloc solver: exact recovery, lag, robustness, quality and rejection reasons."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import threading
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from laserturret.config.relloc import RellocConfig
+from laserturret.errors import RellocError
+from laserturret.geometry.frames import Pose4, wrap_angle
+from laserturret.relloc.participant import (
+    ParticipantParams,
+    SimulatedRun,
+    default_dot_path,
+    simulate_run,
+)
+from laserturret.relloc.solver import RellocReason, RellocResult, solve_relloc, submit_solve
+
+EYE = np.array([0.0, 0.0, 1.7])
+
+
+def pose_from_stand(distance_m: float, bearing: float, heading: float) -> Pose4:
+    """The pose of base_frame in human_footprint for a user standing ``distance_m``
+    from the path centre (1.5, 0) at ``bearing``, facing ``heading`` (base_frame)."""
+    user = np.array([1.5 + distance_m * math.cos(bearing), distance_m * math.sin(bearing)])
+    c, s = math.cos(-heading), math.sin(-heading)
+    return Pose4(-(c * user[0] - s * user[1]), -(s * user[0] + c * user[1]), 0.0, -heading)
+
+
+def exact_pairs(
+    pose: Pose4, lag_s: float = 0.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Noise-free pairs: rays from the eye through the dot ``lag_s`` earlier."""
+    t, dots = default_dot_path()
+    _, earlier = default_dot_path()
+    if lag_s:
+        earlier = np.column_stack([np.interp(t - lag_s, t, dots[:, i]) for i in range(3)])
+    d = pose.apply(earlier) - EYE
+    return np.broadcast_to(EYE, d.shape).copy(), d * 3.7, dots, t
+
+
+def pos_error(result: RellocResult, truth: Pose4) -> float:
+    assert result.pose is not None
+    return math.hypot(result.pose.tx - truth.tx, result.pose.ty - truth.ty)
+
+
+def solve_run(run: SimulatedRun, **kw: object) -> RellocResult:
+    p = run.pairs
+    return solve_relloc(p.origins, p.directions, p.dots, p.t_s, **kw)  # type: ignore[arg-type]
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    distance=st.floats(2.0, 4.0),
+    bearing=st.floats(-math.pi, math.pi),
+    heading=st.floats(-math.pi, math.pi),
+)
+def test_exact_recovery_any_pose_any_yaw(distance: float, bearing: float, heading: float) -> None:
+    truth = pose_from_stand(distance, bearing, heading)
+    o, d, p, t = exact_pairs(truth)
+    r = solve_relloc(o, d, p, t)
+    assert r.accepted and r.reason is RellocReason.ACCEPTED
+    assert r.pose is not None
+    assert np.allclose(r.pose.as_array()[:3], truth.as_array()[:3], atol=1e-6)
+    assert abs(wrap_angle(r.pose.yaw - truth.yaw)) < 1e-6
+    assert r.residual_deg < 1e-5
+    assert abs(r.lag_s) < 1e-9
+    assert r.n_pairs == len(t) and r.n_rejected == 0 and r.n_outliers == 0
+
+
+@pytest.mark.parametrize("yaw_deg", range(-180, 180, 45))
+def test_exact_recovery_through_the_participant_chain(yaw_deg: int) -> None:
+    truth = pose_from_stand(3.0, math.radians(yaw_deg + 20), math.radians(yaw_deg))
+    quiet = ParticipantParams(lag_s=0.0, noise_deg=0.0, bias_deg=0.0)
+    run = simulate_run(yaw_deg + 180, params=quiet, pose=truth)
+    r = solve_run(run)
+    assert r.accepted
+    assert pos_error(r, truth) < 1e-4
+    assert r.pose is not None and abs(wrap_angle(r.pose.yaw - truth.yaw)) < 1e-4
+
+
+def test_fixed_z_is_held_and_still_exact() -> None:
+    truth = pose_from_stand(2.5, 1.0, -2.0)
+    o, d, p, t = exact_pairs(truth)
+    r = solve_relloc(o, d, p, t, fix_z_m=0.0)
+    assert r.pose is not None and r.pose.tz == 0.0
+    assert pos_error(r, truth) < 1e-6
+
+
+def test_known_lag_is_recovered_exactly_without_noise() -> None:
+    truth = pose_from_stand(3.0, 0.5, 2.5)
+    o, d, p, t = exact_pairs(truth, lag_s=0.25)
+    r = solve_relloc(o, d, p, t)
+    assert r.lag_s == pytest.approx(0.25, abs=2e-3)
+    assert pos_error(r, truth) < 5e-3
+    no_lag = solve_relloc(o, d, p, t, estimate_lag=False)
+    assert pos_error(no_lag, truth) > 5 * pos_error(r, truth)
+
+
+@pytest.mark.parametrize("lag_s", [0.25, -0.15])
+def test_lag_recovered_from_noisy_participant(lag_s: float) -> None:
+    errors, blind = [], []
+    for seed in range(6):
+        run = simulate_run(seed, params=ParticipantParams(lag_s=lag_s, noise_deg=2.0))
+        r = solve_run(run)
+        assert r.lag_s == pytest.approx(lag_s, abs=0.05)
+        errors.append(pos_error(r, run.true_pose))
+        blind.append(pos_error(solve_run(run, estimate_lag=False), run.true_pose))
+    # Trailing by 0.25 s costs a lot; leading by 0.15 s less, but never hurts.
+    assert np.median(errors) < (0.6 if lag_s > 0 else 1.0) * np.median(blind)
+
+
+def test_lag_zero_estimates_zero_and_pose_no_worse() -> None:
+    errors, blind, lags = [], [], []
+    for seed in range(8):
+        run = simulate_run(seed, params=ParticipantParams(lag_s=0.0, noise_deg=2.0))
+        r = solve_run(run)
+        lags.append(r.lag_s)
+        errors.append(pos_error(r, run.true_pose))
+        blind.append(pos_error(solve_run(run, estimate_lag=False), run.true_pose))
+    assert max(abs(v) for v in lags) < 0.05
+    assert sum(v == 0.0 for v in lags) >= 6  # the F-test keeps lag 0 most of the time
+    assert np.median(errors) <= np.median(blind) * 1.02
+
+
+def test_robust_loss_resists_glances() -> None:
+    params = ParticipantParams(lag_s=0.0, noise_deg=2.0, glance_fraction=0.15)
+    robust, plain = [], []
+    for seed in range(5):
+        run = simulate_run(seed, params=params)
+        assert run.glancing.any()
+        robust.append(pos_error(solve_run(run), run.true_pose))
+        lin = solve_run(run, config=RellocConfig(loss="linear"))
+        plain.append(pos_error(lin, run.true_pose))
+    assert np.median(robust) < 0.7 * np.median(plain)
+
+
+def test_quality_fields_are_consistent() -> None:
+    run = simulate_run(3, params=ParticipantParams(lag_s=0.0, noise_deg=2.0, bias_deg=0.0,
+                                                   glance_fraction=0.1))
+    r = solve_run(run)
+    assert r.accepted
+    assert 0.5 < r.residual_deg < 10.0
+    assert 0.0 < r.sigma_tx_m < 0.2 and 0.0 < r.sigma_ty_m < 0.2 and 0.0 < r.sigma_yaw_rad < 0.1
+    assert r.n_outliers >= int(0.5 * run.glancing.sum())
+    assert r.span_deg > RellocConfig().min_span_deg
+    assert r.solve_ms > 0.0 and r.iterations > 0
+    # The estimate is within a few sigma of the truth (white noise only).
+    assert abs(r.pose.tx - run.true_pose.tx) < 6 * r.sigma_tx_m + 0.02  # type: ignore[union-attr]
+
+
+def test_too_few_pairs() -> None:
+    o, d, p, t = exact_pairs(pose_from_stand(3.0, 0.0, 0.0))
+    r = solve_relloc(o[:49], d[:49], p[:49], t[:49])
+    assert r.reason is RellocReason.TOO_FEW_PAIRS and not r.accepted and r.pose is None
+    assert r.n_pairs == 49
+
+
+def test_nan_rows_skipped_and_counted_and_can_leave_too_few() -> None:
+    o, d, p, t = exact_pairs(pose_from_stand(3.0, 0.0, 0.0))
+    d[::3] = np.nan
+    p[1, 0] = np.inf
+    r = solve_relloc(o, d, p, t)
+    assert r.n_rejected == len(range(0, len(t), 3)) + 1
+    assert r.n_pairs == len(t) - r.n_rejected and r.accepted
+    d[: len(t) - 40] = 0.0  # zero directions are unusable too
+    r = solve_relloc(o, d, p, t)
+    assert r.reason is RellocReason.TOO_FEW_PAIRS
+
+
+def test_residual_above_threshold() -> None:
+    run = simulate_run(1, params=ParticipantParams(lag_s=0.0, noise_deg=30.0))
+    r = solve_run(run)
+    assert r.reason is RellocReason.RESIDUAL_TOO_HIGH and not r.accepted
+    assert r.residual_deg >= 10.0 and r.pose is not None
+
+
+def test_degenerate_geometry_when_the_dot_stands_still() -> None:
+    truth = pose_from_stand(3.0, 0.3, 1.0)
+    t = np.arange(250) / 50.0
+    dots = np.tile([1.5, 0.0, 0.0], (250, 1)) + np.random.default_rng(0).normal(0, 0.01, (250, 3))
+    d = truth.apply(dots) - EYE
+    r = solve_relloc(np.tile(EYE, (250, 1)), d, dots, t)
+    assert r.reason is RellocReason.DEGENERATE_GEOMETRY and not r.accepted
+
+
+def test_bad_shapes_raise() -> None:
+    with pytest.raises(RellocError, match="shape"):
+        solve_relloc(np.zeros((5, 2)), np.zeros((5, 3)), np.zeros((5, 3)))
+    with pytest.raises(RellocError, match="length"):
+        solve_relloc(np.zeros((5, 3)), np.zeros((4, 3)), np.zeros((5, 3)))
+    with pytest.raises(RellocError, match="t_s"):
+        solve_relloc(np.zeros((5, 3)), np.zeros((5, 3)), np.zeros((5, 3)), np.zeros(3))
+
+
+async def test_submit_solve_keeps_the_loop_ticking() -> None:
+    truth = pose_from_stand(3.0, 0.0, 1.0)
+    o, d, p, t = exact_pairs(truth)
+    gate = threading.Event()
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        pool.submit(gate.wait)  # the solve queues behind this until the loop opens it
+        fut = submit_solve(o, d, p, t, executor=pool)
+        o[:] = np.nan  # the caller may reuse its buffers: the solve got copies
+        ticks = 0
+        while ticks < 5:
+            await asyncio.sleep(0.001)
+            ticks += 1
+            assert not fut.done()
+        gate.set()
+        result = await asyncio.wait_for(fut, timeout=30.0)
+    assert ticks == 5
+    assert result.accepted and pos_error(result, truth) < 1e-6
