@@ -1,0 +1,1 @@
+"""Relative localization: pairing dots with rays, the solver, a simulated participant."""
