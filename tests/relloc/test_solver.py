@@ -217,3 +217,23 @@ async def test_submit_solve_keeps_the_loop_ticking() -> None:
         result = await asyncio.wait_for(fut, timeout=30.0)
     assert ticks == 5
     assert result.accepted and pos_error(result, truth) < 1e-6
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(50, 120), timed=st.booleans())
+def test_garbage_pairs_give_a_rejection_not_an_exception(seed: int, n: int, timed: bool) -> None:
+    rng = np.random.default_rng(seed)
+    t = np.sort(rng.uniform(0.0, 5.0, n)) if timed else None
+    with np.errstate(all="raise"):
+        r = solve_relloc(rng.normal(size=(n, 3)), rng.normal(size=(n, 3)),
+                         3.0 * rng.normal(size=(n, 3)), t)
+    assert r.pose is not None and np.isfinite(r.pose.as_array()).all()
+    assert not r.accepted and r.reason in (RellocReason.RESIDUAL_TOO_HIGH,
+                                           RellocReason.DEGENERATE_GEOMETRY)
+
+
+def test_identical_dots_and_rays_are_degenerate() -> None:
+    n = 60
+    r = solve_relloc(np.tile(EYE, (n, 1)), np.tile([1.0, 0.0, -1.0], (n, 1)),
+                     np.tile([1.5, 0.0, 0.0], (n, 1)), np.arange(n) / 50.0)
+    assert r.reason is RellocReason.DEGENERATE_GEOMETRY
