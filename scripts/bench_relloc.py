@@ -82,6 +82,7 @@ def main() -> None:
         rows: dict[str, tuple[list[float], list[float], list[float], list[bool]]] = {
             k: ([], [], [], []) for k in ("ours", "baseline", "ours_free_z")
         }
+        lags: list[float] = []
         for i in range(args.runs):
             run = simulate_run(
                 args.seed + i,
@@ -98,6 +99,8 @@ def main() -> None:
                 rows[key][1].append(abs(math.degrees(wrap_angle(r.pose.yaw - truth.yaw))))
                 rows[key][2].append(r.solve_ms)
                 rows[key][3].append(r.accepted)
+                if key == "ours":
+                    lags.append(r.lag_s)
             x, resid, ms = baseline(run)
             rows["baseline"][0].append(math.hypot(x[0] - truth.tx, x[1] - truth.ty))
             rows["baseline"][1].append(abs(math.degrees(wrap_angle(float(x[3]) - truth.yaw))))
@@ -106,6 +109,9 @@ def main() -> None:
         entry: dict[str, object] = {"lag_s": lag, "noise_deg": noise, "glances": glances}
         for key, vals in rows.items():
             entry[key] = summary(*vals)
+        lag_err = np.abs(np.asarray(lags) - lag)
+        entry["ours"]["lag_median_s"] = round(float(np.median(lags)), 4)  # type: ignore[index]
+        entry["ours"]["lag_p90_abs_error_s"] = round(float(np.percentile(lag_err, 90)), 4)  # type: ignore[index]
         out.append(entry)
     print(json.dumps({
         "conditions": out,

@@ -30,7 +30,7 @@ class RellocConfig(Section):
     lag_min_s: float = Field(-0.3, ge=-2.0, le=0.0, description="most the user may lead")
     lag_max_s: float = Field(0.6, ge=0.0, le=2.0, description="most the user may trail")
     lag_alpha: float = Field(
-        0.001, gt=0.0, lt=0.5, description="F-test level a lag must pass to be kept"
+        0.01, gt=0.0, lt=0.5, description="F-test level a lag must pass to be kept"
     )
     lag_effective_fraction: float = Field(
         0.1, gt=0.0, le=1.0, description="independent fraction of pairs (arm motion is smooth)"

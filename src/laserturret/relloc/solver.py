@@ -525,17 +525,22 @@ def _fit_lag(prob: _Problem, fit0: _Fit, bounds: tuple[float, float], cfg: Rello
 
 
 def _lag_significant(fit0: _Fit, fit1: _Fit, n: int, cfg: RellocConfig) -> bool:
-    """F-test: does the lag lower the cost more than noise fitting would?
+    """F-test: does the lag lower the error more than fitting noise would?
 
-    Each pair gives two error components, but a smooth arm makes neighbouring pairs
-    alike, so only ``lag_effective_fraction`` of them count as independent.
+    Both fits are scored by the squared angles weighted with the robust weights of the
+    lag fit, so glances (weight near zero) neither hide a real lag nor fake one. Each
+    pair gives two error components, but a smooth arm makes neighbouring pairs alike,
+    so only ``lag_effective_fraction`` of them count as independent.
     """
-    if fit1.cost >= fit0.cost:
+    w = fit1.weights
+    s1 = float((w * fit1.angles**2).sum())
+    s0 = float((w * fit0.angles**2).sum())
+    if s1 >= s0:
         return False
-    dof = cfg.lag_effective_fraction * 2.0 * n - len(fit1.free)
+    dof = cfg.lag_effective_fraction * 2.0 * float(w.sum()) - len(fit1.free)
     if dof < 1.0:
         return False
-    f_stat = (fit0.cost - fit1.cost) / max(fit1.cost / dof, 1e-300)
+    f_stat = (s0 - s1) / max(s1 / dof, 1e-300)
     return float(fdtrc(1.0, dof, f_stat)) < cfg.lag_alpha
 
 
