@@ -21,6 +21,7 @@ machine load hits them alike.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import math
 import os
@@ -93,6 +94,7 @@ def main() -> None:
             pr = run.pairs
             n_pairs.append(len(pr))
             for key, fix_z in (("ours", 0.0), ("ours_free_z", None)):
+                gc.collect()  # the simulation's garbage is not the solver's time
                 r = solve_relloc(pr.origins, pr.directions, pr.dots, pr.t_s, fix_z_m=fix_z)
                 assert r.pose is not None
                 rows[key][0].append(math.hypot(r.pose.tx - truth.tx, r.pose.ty - truth.ty))
@@ -101,6 +103,7 @@ def main() -> None:
                 rows[key][3].append(r.accepted)
                 if key == "ours":
                     lags.append(r.lag_s)
+            gc.collect()
             x, resid, ms = baseline(run)
             rows["baseline"][0].append(math.hypot(x[0] - truth.tx, x[1] - truth.ty))
             rows["baseline"][1].append(abs(math.degrees(wrap_angle(float(x[3]) - truth.yaw))))

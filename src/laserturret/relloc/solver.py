@@ -12,10 +12,10 @@ What differs from the published method (BFGS, numeric gradients, zero start):
   in the wrong basin. For a fixed yaw the translation minimising the summed squared
   point-to-ray distance is linear least squares; a yaw grid with that closed-form
   translation costs O(N + grid) and gives starts close to the optimum.
-* **Levenberg-Marquardt with analytic derivatives.** Each pair's error is the
-  2-vector in the tangent plane of the ray whose length is the angle, so the
-  Gauss-Newton matrix is well defined at zero residual and the exact gradient of the
-  angle cost is used for the step.
+* **Levenberg-Marquardt with analytic derivatives.** The Gauss-Newton matrix comes
+  from each pair's 2-vector error in the tangent plane of its ray (the angle to first
+  order, and smooth at zero where the angle is not); the step uses the exact gradient
+  of the angle cost, so the minimum found is that of the angle cost.
 * **A robust loss** (Cauchy or soft-L1 on the angle, scale from config) so glances
   away cannot drag the pose.
 * **The lag** between the dot and the arm as a fifth parameter (the dot path is
@@ -198,12 +198,6 @@ class _Problem:
         self._d = tuple(np.ascontiguousarray(directions[:, i]) for i in range(3))
         self._o = tuple(np.ascontiguousarray(origins[:, i]) for i in range(3))
         self._p = tuple(np.ascontiguousarray(dots[:, i]) for i in range(3))
-
-    def dots_at(self, x: FloatArray, lag_free: bool) -> tuple[FloatArray, FloatArray | None]:
-        """The dots ``(N, 3)`` at ``t - lag`` and their time derivatives (None if unused)."""
-        if self.path is None or self.t is None or (not lag_free and x[_LAG] == 0.0):
-            return self.dots, None
-        return self.path.at(self.t - float(x[_LAG]))
 
     def _components(
         self, x: FloatArray, lag_free: bool
