@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 from laserturret.config.relloc import RellocConfig
 from laserturret.errors import RellocError
 from laserturret.geometry.frames import Pose4, wrap_angle
+from laserturret.relloc import solver as solver_module
 from laserturret.relloc.participant import (
     ParticipantParams,
     SimulatedRun,
@@ -117,6 +118,14 @@ def test_lag_recovered_from_noisy_participant(lag_s: float) -> None:
     assert np.median(errors) < (0.6 if lag_s > 0 else 1.0) * np.median(blind)
 
 
+def test_pairing_at_the_known_lag_leaves_no_lag_to_find() -> None:
+    params = ParticipantParams(lag_s=0.25, noise_deg=0.0, bias_deg=0.0)
+    run = simulate_run(11, params=params, pair_lag_s=0.25)
+    r = solve_run(run)
+    assert abs(r.lag_s) < 1e-3 and pos_error(r, run.true_pose) < 1e-3
+    assert r.residual_deg < 0.01
+
+
 def test_lag_zero_estimates_zero_and_pose_no_worse() -> None:
     errors, blind, lags = [], [], []
     for seed in range(8):
@@ -198,6 +207,30 @@ def test_bad_shapes_raise() -> None:
         solve_relloc(np.zeros((5, 3)), np.zeros((4, 3)), np.zeros((5, 3)))
     with pytest.raises(RellocError, match="t_s"):
         solve_relloc(np.zeros((5, 3)), np.zeros((5, 3)), np.zeros((5, 3)), np.zeros(3))
+
+
+async def test_loop_ticks_while_the_solve_is_running(monkeypatch: pytest.MonkeyPatch) -> None:
+    truth = pose_from_stand(3.0, 0.0, 1.0)
+    o, d, p, t = exact_pairs(truth)
+    inside, gate = threading.Event(), threading.Event()
+    real = solver_module._grid_starts
+
+    def held(*args: object) -> object:
+        inside.set()
+        gate.wait(timeout=30.0)
+        return real(*args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(solver_module, "_grid_starts", held)
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        fut = submit_solve(o, d, p, t, executor=pool)
+        while not inside.is_set():
+            await asyncio.sleep(0.001)
+        for _ in range(5):  # the solve is mid-way in the worker; the loop keeps ticking
+            await asyncio.sleep(0.001)
+            assert not fut.done()
+        gate.set()
+        result = await asyncio.wait_for(fut, timeout=30.0)
+    assert result.accepted and pos_error(result, truth) < 1e-6
 
 
 async def test_submit_solve_keeps_the_loop_ticking() -> None:
