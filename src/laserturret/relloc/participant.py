@@ -81,7 +81,10 @@ def default_dot_path(
     rate_hz: float = 50.0, duration_s: float = 5.0, center_xy: tuple[float, float] = (1.5, 0.0),
     size_m: float = 1.0,
 ) -> tuple[FloatArray, FloatArray]:
-    """Times (s, from 0) and dots (``base_frame``) of one infinity loop at ``rate_hz``."""
+    """Times (s, from 0) and dots (``base_frame``) of one infinity loop at ``rate_hz``.
+
+    The default path of the simulations; at merge it comes from ``geometry.trajectories``.
+    """
     t = np.arange(round(duration_s * rate_hz)) / rate_hz
     return t, _infinity_path(t, center_xy, size_m, duration_s)
 
