@@ -130,3 +130,5 @@ def test_simulate_reports_unwritable_output(
     assert main(["relloc", "simulate", "--out", str(target)]) == 2
     assert "cannot write" in capsys.readouterr().err
     assert main(["relloc", "simulate", "--out", str(tmp_path / "x.csv"), "--glances", "2"]) == 2
+    assert main(["relloc", "simulate", "--out", str(tmp_path / "x.csv"), "--seed", "-1"]) == 2
+    assert "--seed" in capsys.readouterr().err

@@ -150,9 +150,9 @@ def _solve(args: argparse.Namespace) -> int:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    if not 0.0 <= args.glances < 1.0 or args.noise_deg < 0.0:
-        print("laserturret: relloc simulate: --noise-deg must be >= 0 and --glances in [0, 1)",
-              file=sys.stderr)
+    if not 0.0 <= args.glances < 1.0 or args.noise_deg < 0.0 or args.seed < 0:
+        print("laserturret: relloc simulate: --seed and --noise-deg must be >= 0, --glances in "
+              "[0, 1)", file=sys.stderr)
         return EXIT_USAGE
     params = ParticipantParams(lag_s=args.lag, noise_deg=args.noise_deg,
                                glance_fraction=args.glances)

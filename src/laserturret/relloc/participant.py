@@ -99,7 +99,7 @@ class SimulatedParticipant:
             is held at its ends before and after.
         params: lag, noise, bias and glances.
         imu_yaw_rad: the IMU world heading relative to ``human_footprint``.
-        seed: every random draw derives from it.
+        seed: every random draw derives from it (non-negative).
     """
 
     def __init__(
