@@ -118,6 +118,12 @@ def test_bad_files_exit_2_naming_the_file(
     assert captured.out == "" and "Traceback" not in captured.err
 
 
+def test_fix_z_must_be_finite(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out, _ = simulate(tmp_path, capsys)
+    assert main(["relloc", "solve", str(out), "--fix-z", "nan"]) == 2
+    assert "--fix-z" in capsys.readouterr().err
+
+
 def test_a_directory_is_unreadable(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["relloc", "solve", str(tmp_path)]) == 2
     assert "cannot read" in capsys.readouterr().err

@@ -118,6 +118,9 @@ def result_json(result: RellocResult) -> dict[str, Any]:
 
 def _solve(args: argparse.Namespace) -> int:
     cfg = load_settings(args.config).relloc
+    if args.fix_z is not None and not math.isfinite(args.fix_z):
+        print("laserturret: relloc solve: --fix-z must be a finite number", file=sys.stderr)
+        return EXIT_USAGE
     try:
         table, _ = read_pairs(args.pairs)
     except _InputError as err:
