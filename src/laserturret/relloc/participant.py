@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from laserturret.geometry.frames import Pose4, quat_from_yaw, quat_multiply
 from laserturret.geometry.pointing import BodyMeasures, PointingModel
+from laserturret.geometry.trajectories import infinity
 from laserturret.relloc.pairing import NS_PER_S, PairingBuffer, PairSet
 
 FloatArray = NDArray[np.float64]
@@ -64,29 +65,16 @@ class ParticipantParams:
     glance_max_deg: float = 60.0
 
 
-def _infinity_path(t_s: FloatArray, center_xy: tuple[float, float], size_m: float,
-                   duration_s: float) -> FloatArray:
-    """The thesis' infinity shape (listing B.6), one loop in ``duration_s``, on the floor.
-
-    Private stand-in: replaced by ``geometry.trajectories`` at merge.
-    """
-    th = -0.5 * math.pi + 2.0 * math.pi * np.asarray(t_s, dtype=np.float64) / duration_s
-    scale = 2.0 / (3.0 - np.cos(2.0 * th))
-    y = size_m * scale * np.cos(th)
-    x = center_xy[0] + size_m * scale * np.sin(2.0 * th) / 2.0
-    return np.column_stack((x, center_xy[1] - y, np.zeros_like(x)))
-
-
 def default_dot_path(
     rate_hz: float = 50.0, duration_s: float = 5.0, center_xy: tuple[float, float] = (1.5, 0.0),
     size_m: float = 1.0,
 ) -> tuple[FloatArray, FloatArray]:
     """Times (s, from 0) and dots (``base_frame``) of one infinity loop at ``rate_hz``.
 
-    The default path of the simulations; at merge it comes from ``geometry.trajectories``.
+    The default path of the simulations: the thesis' shape (listing B.6).
     """
-    t = np.arange(round(duration_s * rate_hz)) / rate_hz
-    return t, _infinity_path(t, center_xy, size_m, duration_s)
+    path = infinity(center_xy, size_m, duration_s, rate_hz)
+    return np.arange(len(path)) / rate_hz, path.points_base
 
 
 class SimulatedParticipant:
