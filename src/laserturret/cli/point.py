@@ -15,7 +15,7 @@ from laserturret.geometry.pointing import Miss, PointingModel
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``point`` command."""
     p = sub.add_parser(
-        "point", help="pointing ray and floor point (human_footprint) for an IMU quaternion"
+        "point", help="pointing ray and floor point for an IMU quaternion"
     )
     for name in ("qw", "qx", "qy", "qz"):
         p.add_argument(name, type=float, help=f"IMU orientation, {name[1]} component")
