@@ -1,0 +1,105 @@
+"""The fixed-rate tick: absolute deadlines, skipped (not burst) overruns, lateness stats.
+
+The tick schedules on the event loop's clock (``loop.time()``) and measures on
+``time.perf_counter_ns``: uvloop's ``loop.time()`` has millisecond resolution, fine for
+scheduling, too coarse to measure jitter with.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections.abc import AsyncIterator, Awaitable, Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Lateness samples kept for the statistics: 10 s at 50 Hz.
+STATS_WINDOW = 500
+
+
+@dataclass(frozen=True, slots=True)
+class Tick:
+    """One tick: its index (missed ticks are skipped, so indices can jump), its
+    deadline on the loop clock (s) and how late the loop woke for it (s)."""
+
+    index: int
+    deadline_s: float
+    lateness_s: float
+
+
+@dataclass(frozen=True, slots=True)
+class TickStats:
+    """Tick health since start: ticks run, ticks skipped, lateness percentiles (ms)."""
+
+    ticks: int
+    overruns: int
+    lateness_p50_ms: float
+    lateness_p99_ms: float
+    lateness_max_ms: float
+
+
+class Ticker:
+    """Yields :class:`Tick` at ``rate_hz`` on absolute deadlines.
+
+    ``deadline += period`` each tick, so the work time and wake-up latency never
+    accumulate into drift. When the loop falls behind by a whole period or more, the
+    missed ticks are skipped and counted as overruns: bursting to catch up would
+    spam the servos with stale targets.
+    """
+
+    def __init__(
+        self,
+        rate_hz: float,
+        clock: Callable[[], float] | None = None,
+        sleep: Callable[[float], Awaitable[None]] = asyncio.sleep,
+    ) -> None:
+        """``clock`` (seconds; the running loop's ``time()`` by default) and ``sleep``
+        are injectable so that tests drive time instead of waiting for it."""
+        if not rate_hz > 0.0:
+            raise ValueError("rate_hz must be positive")
+        self.period_s = 1.0 / rate_hz
+        self._clock = clock
+        self._sleep = sleep
+        self.overruns = 0
+        self.ticks = 0
+        self._lateness_ns = np.zeros(STATS_WINDOW, dtype=np.int64)
+
+    async def run(self, count: int | None = None) -> AsyncIterator[Tick]:
+        """Tick ``count`` times (forever when ``None``); the first tick is immediate."""
+        clock = self._clock or asyncio.get_running_loop().time
+        deadline = clock()
+        index = 0
+        while count is None or self.ticks < count:
+            now = clock()
+            if now < deadline:
+                await self._sleep(deadline - now)
+                now = clock()
+            behind = int((now - deadline) / self.period_s)
+            if behind > 0:
+                self.overruns += behind
+                index += behind
+                deadline += behind * self.period_s
+            lateness = max(0.0, now - deadline)
+            self._lateness_ns[self.ticks % STATS_WINDOW] = int(lateness * 1e9)
+            self.ticks += 1
+            yield Tick(index, deadline, lateness)
+            index += 1
+            deadline += self.period_s
+
+    def stats(self) -> TickStats:
+        """Lateness over the last :data:`STATS_WINDOW` ticks, and the counters."""
+        n = min(self.ticks, STATS_WINDOW)
+        late = self._lateness_ns[:n] / 1e6 if n else np.zeros(1)
+        return TickStats(
+            ticks=self.ticks,
+            overruns=self.overruns,
+            lateness_p50_ms=float(np.percentile(late, 50)),
+            lateness_p99_ms=float(np.percentile(late, 99)),
+            lateness_max_ms=float(late.max()),
+        )
+
+
+def monotonic_ns() -> int:
+    """The stamp clock of the 50 Hz path (``time.monotonic_ns``)."""
+    return time.monotonic_ns()
