@@ -1,0 +1,1 @@
+"""Dynamixel servos: packet codec, model profiles, the driver on dynamixel-sdk."""
