@@ -1,0 +1,592 @@
+"""The Dynamixel servo bus on ``dynamixel_sdk``: acknowledged start-up, no-ack streaming.
+
+Thesis 3.2.2: the turret dropped 50 Hz trajectories because every write waited for a
+status packet. Here the start-up uses acknowledged, read-back-verified writes; then the
+Status Return Level is set to 1 (reads still answered, writes not) and each tick sends
+both goals in one broadcast SyncWrite, which no servo ever answers and nothing waits for.
+
+Threads: one worker thread owns the SDK's PortHandler (it is not thread-safe and its
+reads busy-wait). The event loop only calls :meth:`DynamixelServoBus.command`, which
+stores the newest goal in a one-slot mailbox and wakes the worker through a
+``queue.SimpleQueue`` (never blocks); start-up and shutdown are jobs whose results come
+back as awaited futures. The worker reads one joint's health right after a SyncWrite,
+so the read finishes long before the next tick's write (the bus is half duplex).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import concurrent.futures
+import math
+import queue
+import termios
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+import dynamixel_sdk as sdk
+import serial
+
+from laserturret.config.servos import JointConfig, ServosConfig
+from laserturret.devices.dynamixel.profiles import (
+    BY_MODEL,
+    Register,
+    ServoProfile,
+    get_profile,
+)
+from laserturret.devices.servo_bus import (
+    BusState,
+    CommandResult,
+    JointHealth,
+    ServoBusStatus,
+)
+from laserturret.errors import (
+    ConfigError,
+    DeviceError,
+    DeviceInitError,
+    DeviceIOError,
+    DeviceNotFoundError,
+    DeviceTimeoutError,
+)
+from laserturret.log import get_logger
+
+_log = get_logger("devices.dynamixel")
+T = TypeVar("T")
+
+# Start-up pings, reads and ~20 verified writes per servo, each at most the SDK's 34 ms
+# timeout; 10 s leaves room for a slow 57600 bit/s bus and a shared CPU.
+START_TIMEOUT_S = 10.0
+# Shutdown parks the joints (up to PARK_TIMEOUT_S) then turns torque off.
+CLOSE_TIMEOUT_S = 5.0
+# Time allowed for the park motion before torque goes off anyway.
+PARK_TIMEOUT_S = 1.5
+# Poll period of the present position while parking.
+PARK_POLL_S = 0.05
+# Park counts as reached within this many ticks (above the AX compliance margin).
+PARK_TOLERANCE_TICKS = 4
+# After a write whose status packet we do not want (level unknown), wait for a possible
+# reply (max return delay 508 us + 12 bytes at 57600 bit/s ~ 2.1 ms) and discard it.
+DRAIN_S = 0.005
+# A command sent more than one 50 Hz tick after its stamp is late.
+LATE_NS = 20_000_000
+# Reopen backoff when the adapter vanished: first retry soon, then at most every 2 s.
+REOPEN_BACKOFF_INITIAL_S = 0.1
+REOPEN_BACKOFF_MAX_S = 2.0
+# Worker idle wake-up when no command arrives, so health reads go on at a standstill.
+IDLE_WAKE_S = 0.1
+# How often the worker logs a summary of anomalies (clamps, late, superseded).
+SUMMARY_PERIOD_S = 1.0
+# What pyserial and termios raise when the adapter has gone (tcflush gives termios.error).
+_PORT_ERRORS = (OSError, termios.error, serial.SerialException)
+# Status Return Level used while streaming: reads answered, writes never.
+STREAMING_STATUS_RETURN_LEVEL = 1
+
+
+class _Stop:
+    """Sentinel asking the worker to exit."""
+
+
+_STOP = _Stop()
+_WAKE = None
+
+
+@dataclass(frozen=True, slots=True)
+class _Job:
+    fn: Callable[[], Any]
+    future: concurrent.futures.Future[Any]
+
+
+class JointCalibration:
+    """Joint angle (rad, joint convention) <-> servo ticks, with soft limits.
+
+    ``servo_rad = zero_offset + direction * joint_rad`` measured from the centre tick.
+
+    Raises:
+        ConfigError: a soft limit maps outside the servo's mechanical range.
+    """
+
+    def __init__(self, name: str, joint: JointConfig, profile: ServoProfile) -> None:
+        self.name = name
+        self.dxl_id = joint.id
+        self.profile = profile
+        self.zero_rad = math.radians(joint.zero_offset_deg)
+        self.direction = joint.direction
+        self.min_rad = math.radians(joint.min_deg)
+        self.max_rad = math.radians(joint.max_deg)
+        self.park_rad = math.radians(joint.park_deg)
+        for label, rad in (("min_deg", self.min_rad), ("max_deg", self.max_rad)):
+            ticks = self._raw_ticks(rad)
+            if not 0 <= ticks <= profile.ticks - 1:
+                raise ConfigError(
+                    f"servos.{name}.{label}: maps to servo tick {ticks}, outside the "
+                    f"{profile.title} range 0..{profile.ticks - 1}")
+        lo, hi = sorted((self.to_ticks(self.min_rad), self.to_ticks(self.max_rad)))
+        self.limit_ticks = (lo, hi)
+
+    def _raw_ticks(self, joint_rad: float) -> int:
+        servo_rad = self.zero_rad + self.direction * joint_rad
+        return self.profile.center_tick + round(servo_rad / self.profile.rad_per_tick)
+
+    def clamp(self, joint_rad: float) -> float:
+        """The angle limited to [min, max]."""
+        return min(max(joint_rad, self.min_rad), self.max_rad)
+
+    def to_ticks(self, joint_rad: float) -> int:
+        """Goal ticks for a joint angle (clamp first; the result is then in range)."""
+        return self._raw_ticks(joint_rad)
+
+    def to_rad(self, ticks: int) -> float:
+        """Joint angle of a servo position."""
+        servo_rad = (ticks - self.profile.center_tick) * self.profile.rad_per_tick
+        return (servo_rad - self.zero_rad) * self.direction
+
+
+def _decode_health(profile: ServoProfile, cal: JointCalibration, data: bytes,
+                   stamp_ns: int) -> JointHealth:
+    start, _ = profile.health_block
+
+    def field(reg: Register) -> int:
+        raw = data[reg.address - start:reg.end - start]
+        return int.from_bytes(raw, "little", signed=reg.signed)
+
+    load_raw = field(profile.present_load)
+    if profile.protocol == 1:
+        magnitude = (load_raw & 0x3FF) / 1023.0
+        load = -magnitude if load_raw & 0x400 else magnitude
+    else:
+        load = load_raw / profile.reg("current_limit").default
+    return JointHealth(
+        position_rad=cal.to_rad(field(profile.present_position)),
+        temperature_c=float(field(profile.reg("present_temperature"))),
+        voltage_v=field(profile.present_voltage) * 0.1,
+        load_fraction=load,
+        stamp_ns=stamp_ns,
+    )
+
+
+class DynamixelServoBus:
+    """:class:`~laserturret.devices.servo_bus.ServoBus` on a Dynamixel adapter.
+
+    Args:
+        config: the ``[servos]`` section.
+        port: serial device to open instead of ``config.port`` (the simulator's pty).
+        clock_ns: monotonic clock for lateness and health stamps.
+        late_after_ns: a command written later than this after its stamp is late.
+    """
+
+    def __init__(self, config: ServosConfig, port: str | None = None,
+                 clock_ns: Callable[[], int] = time.monotonic_ns,
+                 late_after_ns: int = LATE_NS) -> None:
+        self.config = config
+        self.profile = get_profile(config.profile)
+        self.port_name = port if port is not None else config.port
+        self.baud = config.baud or self.profile.default_baud
+        self.pan = JointCalibration("pan", config.pan, self.profile)
+        self.tilt = JointCalibration("tilt", config.tilt, self.profile)
+        self.joints = (self.pan, self.tilt)
+        self._clock_ns = clock_ns
+        self._late_after_ns = late_after_ns
+        self._state = BusState.IDLE
+        self._queue: queue.SimpleQueue[_Job | _Stop | None] = queue.SimpleQueue()
+        self._slot_lock = threading.Lock()
+        self._slot: tuple[int, int, int] | None = None
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._port: Any = None
+        self._ph: Any = None
+        self._group: Any = None
+        self._health: dict[str, JointHealth] = {}
+        self._next_health_joint = 0
+        self._next_health_ns = 0
+        self._next_summary_ns = 0
+        self._logged = (0, 0, 0)
+        self._last_error: str | None = None
+        self._last_sent_stamp_ns: int | None = None
+        self._commands = self._sent = self._superseded = self._late = 0
+        self._clamped = self._rejected = self._dropped = 0
+        self._health_reads = self._health_failures = self._reconnects = 0
+
+    # --- event-loop side -----------------------------------------------------------
+
+    @property
+    def state(self) -> BusState:
+        """Current life-cycle state."""
+        return self._state
+
+    async def start(self) -> None:
+        """Open the port and configure both servos (worker thread, acknowledged)."""
+        if self._thread is not None:
+            raise DeviceError("servo bus already started")
+        self._set_state(BusState.STARTING)
+        self._thread = threading.Thread(target=self._run, name="servo-bus", daemon=True)
+        self._thread.start()
+        try:
+            async with asyncio.timeout(START_TIMEOUT_S):
+                await self._submit(self._startup)
+        except BaseException as err:
+            self._set_state(BusState.FAILED)
+            self._last_error = str(err)
+            await self._stop_thread()
+            if isinstance(err, TimeoutError) and not isinstance(err, DeviceError):
+                raise DeviceTimeoutError(
+                    f"servo bus on {self.port_name}: start-up took over {START_TIMEOUT_S} s"
+                ) from err
+            raise
+        self._set_state(BusState.STREAMING)
+
+    def command(self, pan_rad: float, tilt_rad: float, stamp_ns: int) -> CommandResult:
+        """Hand both goals to the worker for the next SyncWrite; never blocks or raises."""
+        self._commands += 1
+        if not (math.isfinite(pan_rad) and math.isfinite(tilt_rad)):
+            self._rejected += 1
+            return CommandResult(False, False, pan_rad, tilt_rad)
+        pan_c, tilt_c = self.pan.clamp(pan_rad), self.tilt.clamp(tilt_rad)
+        clamped = pan_c != pan_rad or tilt_c != tilt_rad
+        if clamped:
+            self._clamped += 1
+        if self._state is not BusState.STREAMING:
+            self._dropped += 1
+            return CommandResult(False, clamped, pan_c, tilt_c)
+        goal = (self.pan.to_ticks(pan_c), self.tilt.to_ticks(tilt_c), stamp_ns)
+        with self._slot_lock:
+            if self._slot is not None:
+                self._superseded += 1
+            self._slot = goal
+        self._queue.put(_WAKE)
+        return CommandResult(True, clamped, pan_c, tilt_c)
+
+    def status(self) -> ServoBusStatus:
+        """Snapshot of state, counters and the last health read-back."""
+        return ServoBusStatus(
+            state=self._state, commands=self._commands, sent=self._sent,
+            superseded=self._superseded, late=self._late, clamped=self._clamped,
+            rejected=self._rejected, dropped=self._dropped,
+            last_sent_stamp_ns=self._last_sent_stamp_ns,
+            pan=self._health.get("pan"), tilt=self._health.get("tilt"),
+            health_reads=self._health_reads, health_failures=self._health_failures,
+            reconnects=self._reconnects, last_error=self._last_error,
+        )
+
+    async def close(self) -> None:
+        """Park both joints, torque off, close the port, join the worker."""
+        if self._thread is None or self._state in (BusState.CLOSED, BusState.FAILED):
+            self._state = BusState.CLOSED if self._state is BusState.IDLE else self._state
+            return
+        self._set_state(BusState.CLOSING)
+        self._stop.set()
+        try:
+            async with asyncio.timeout(CLOSE_TIMEOUT_S):
+                await self._submit(self._shutdown)
+        except (DeviceError, TimeoutError) as err:
+            _log.warning("servo shutdown incomplete", error=str(err))
+        await self._stop_thread()
+        self._set_state(BusState.CLOSED)
+
+    async def __aenter__(self) -> DynamixelServoBus:
+        await self.start()
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self.close()
+
+    def _submit(self, fn: Callable[[], T]) -> asyncio.Future[T]:
+        fut: concurrent.futures.Future[T] = concurrent.futures.Future()
+        self._queue.put(_Job(fn, fut))
+        return asyncio.wrap_future(fut)
+
+    async def _stop_thread(self) -> None:
+        self._stop.set()
+        self._queue.put(_STOP)
+        if self._thread is not None:
+            await asyncio.to_thread(self._thread.join)
+
+    def _set_state(self, state: BusState) -> None:
+        if state is not self._state:
+            _log.info("servo bus state", old=self._state.value, new=state.value,
+                      port=self.port_name)
+            self._state = state
+
+    # --- worker thread -------------------------------------------------------------
+
+    def _run(self) -> None:
+        try:
+            while True:
+                try:
+                    item = self._queue.get(timeout=IDLE_WAKE_S)
+                except queue.Empty:
+                    item = _WAKE
+                if isinstance(item, _Stop):
+                    break
+                if isinstance(item, _Job):
+                    self._run_job(item)
+                    continue
+                if self._state is BusState.STREAMING:
+                    self._stream_step()
+                elif self._state is BusState.RECONNECTING:
+                    self._reconnect()
+        finally:
+            self._close_port()
+
+    def _run_job(self, job: _Job) -> None:
+        if not job.future.set_running_or_notify_cancel():
+            return
+        try:
+            job.future.set_result(job.fn())
+        except BaseException as err:
+            job.future.set_exception(err)
+
+    def _stream_step(self) -> None:
+        try:
+            self._flush_command()
+            now = self._clock_ns()
+            if now >= self._next_health_ns:
+                self._next_health_ns = now + int(self.config.health_period_s * 1e9 / 2)
+                self._health_step(now)
+            if now >= self._next_summary_ns:
+                self._next_summary_ns = now + int(SUMMARY_PERIOD_S * 1e9)
+                self._summary()
+        except _PORT_ERRORS as err:
+            self._lost(err)
+        except DeviceIOError as err:
+            self._lost(err)
+
+    def _flush_command(self) -> None:
+        with self._slot_lock:
+            goal, self._slot = self._slot, None
+        if goal is None:
+            return
+        pan_ticks, tilt_ticks, stamp_ns = goal
+        size = self.profile.goal_position.size
+        self._group.changeParam(self.pan.dxl_id, list(pan_ticks.to_bytes(size, "little")))
+        self._group.changeParam(self.tilt.dxl_id, list(tilt_ticks.to_bytes(size, "little")))
+        result = self._group.txPacket()
+        if result != sdk.COMM_SUCCESS:
+            raise DeviceIOError(f"sync write: {self._ph.getTxRxResult(result)}")
+        self._sent += 1
+        self._last_sent_stamp_ns = stamp_ns
+        if self._clock_ns() - stamp_ns > self._late_after_ns:
+            self._late += 1
+
+    def _health_step(self, now_ns: int) -> None:
+        cal = self.joints[self._next_health_joint]
+        self._next_health_joint = (self._next_health_joint + 1) % len(self.joints)
+        address, length = self.profile.health_block
+        data, result, error = self._ph.readTxRx(self._port, cal.dxl_id, address, length)
+        self._health_reads += 1
+        if result != sdk.COMM_SUCCESS or len(data) != length:
+            self._health_failures += 1
+            self._last_error = (f"{cal.name} servo {cal.dxl_id}: health read: "
+                                f"{self._ph.getTxRxResult(result)}")
+            return
+        if error:
+            self._last_error = (f"{cal.name} servo {cal.dxl_id}: status error "
+                                f"{self._ph.getRxPacketError(error)}")
+        self._health[cal.name] = _decode_health(self.profile, cal, bytes(data), now_ns)
+
+    def _summary(self) -> None:
+        now = (self._clamped, self._late, self._superseded)
+        if now != self._logged:
+            _log.warning("servo command anomalies", clamped=self._clamped, late=self._late,
+                         superseded=self._superseded, sent=self._sent)
+            self._logged = now
+
+    def _lost(self, err: BaseException) -> None:
+        self._last_error = f"port {self.port_name} lost: {err}"
+        _log.warning("servo port lost", port=self.port_name, error=str(err))
+        self._close_port()
+        self._set_state(BusState.RECONNECTING)
+        self._queue.put(_WAKE)
+
+    def _reconnect(self) -> None:
+        backoff = REOPEN_BACKOFF_INITIAL_S
+        while not self._stop.is_set():
+            if self._stop.wait(backoff):
+                return
+            try:
+                self._startup()
+            except (DeviceError, *_PORT_ERRORS) as err:
+                self._close_port()
+                self._last_error = f"reopen {self.port_name}: {err}"
+                backoff = min(backoff * 2.0, REOPEN_BACKOFF_MAX_S)
+                continue
+            self._reconnects += 1
+            with self._slot_lock:
+                self._slot = None
+            self._set_state(BusState.STREAMING)
+            return
+
+    def _close_port(self) -> None:
+        if self._port is not None:
+            try:
+                if self._port.is_open:
+                    self._port.closePort()
+            except _PORT_ERRORS:
+                pass
+            self._port = None
+            self._group = None
+
+    # --- start-up and shutdown (worker thread) ---------------------------------------
+
+    def _open(self) -> None:
+        port = sdk.PortHandler(self.port_name)
+        try:
+            ok = port.setBaudRate(self.baud)
+        except _PORT_ERRORS as err:
+            raise DeviceNotFoundError(f"servo port {self.port_name}: {err}") from err
+        if not ok:
+            raise DeviceInitError(f"servo port {self.port_name}: baud {self.baud} is not "
+                                  "supported by dynamixel-sdk")
+        self._port = port
+        self._ph = sdk.PacketHandler(1.0 if self.profile.protocol == 1 else 2.0)
+
+    def _fail(self, cal: JointCalibration, what: str, result: int,
+              error: int = 0) -> DeviceInitError:
+        came_back = (self._ph.getTxRxResult(result) if result != sdk.COMM_SUCCESS
+                     else self._ph.getRxPacketError(error))
+        return DeviceInitError(f"{cal.name} servo id {cal.dxl_id}: {what}: {came_back}")
+
+    def _read(self, cal: JointCalibration, reg: Register) -> int:
+        data, result, error = self._ph.readTxRx(self._port, cal.dxl_id, reg.address, reg.size)
+        if result != sdk.COMM_SUCCESS or error or len(data) != reg.size:
+            raise self._fail(cal, f"read register {reg.address} ({reg.name})", result, error)
+        return int.from_bytes(bytes(data), "little", signed=reg.signed)
+
+    def _write_verified(self, cal: JointCalibration, reg: Register, value: int) -> None:
+        raw = list(value.to_bytes(reg.size, "little", signed=reg.signed))
+        result, error = self._ph.writeTxRx(self._port, cal.dxl_id, reg.address, reg.size, raw)
+        if result != sdk.COMM_SUCCESS or error:
+            raise self._fail(cal, f"write register {reg.address} ({reg.name}) = {value}",
+                             result, error)
+        back = self._read(cal, reg)
+        if back != value:
+            raise DeviceInitError(f"{cal.name} servo id {cal.dxl_id}: register {reg.address} "
+                                  f"({reg.name}): wrote {value}, read back {back}")
+
+    def _write_unanswered(self, cal: JointCalibration, reg: Register, value: int) -> None:
+        """Write whatever the reply level; wait for and discard a possible status."""
+        raw = list(value.to_bytes(reg.size, "little"))
+        self._ph.writeTxOnly(self._port, cal.dxl_id, reg.address, reg.size, raw)
+        time.sleep(DRAIN_S)
+        self._port.clearPort()
+
+    def _startup(self) -> None:
+        """Open, check the model, configure with verified writes, arm streaming."""
+        self._close_port()
+        self._open()
+        p = self.profile
+        srl = p.reg("status_return_level")
+        for cal in self.joints:
+            # Whatever level a previous run left, answer everything during start-up.
+            self._write_unanswered(cal, srl, 2)
+            model, result, error = self._ph.ping(self._port, cal.dxl_id)
+            if result != sdk.COMM_SUCCESS:
+                raise self._fail(cal, "PING", result, error)
+            model = self._read(cal, p.reg("model_number"))
+            if model != p.model_number:
+                found = BY_MODEL.get(model)
+                raise DeviceInitError(
+                    f"{cal.name} servo id {cal.dxl_id}: register 0 (model number) reads "
+                    f"{model} ({found.title if found else 'unknown model'}); config profile "
+                    f"{p.key!r} expects {p.model_number} ({p.title})")
+            firmware = self._read(cal, p.reg("firmware_version"))
+            self._configure(cal)
+            _log.info("servo configured", joint=cal.name, id=cal.dxl_id, model=model,
+                      firmware=firmware, limits_ticks=cal.limit_ticks)
+        group = sdk.GroupSyncWrite(self._port, self._ph, p.goal_position.address,
+                                   p.goal_position.size)
+        for cal in self.joints:
+            here = self._read(cal, p.present_position)
+            group.addParam(cal.dxl_id, list(here.to_bytes(p.goal_position.size, "little")))
+        for cal in self.joints:
+            # Last: no replies from now on except to reads.
+            self._write_unanswered(cal, srl, STREAMING_STATUS_RETURN_LEVEL)
+            back = self._read(cal, srl)
+            if back != STREAMING_STATUS_RETURN_LEVEL:
+                raise DeviceInitError(f"{cal.name} servo id {cal.dxl_id}: register "
+                                      f"{srl.address} (status return level): wrote "
+                                      f"{STREAMING_STATUS_RETURN_LEVEL}, read back {back}")
+        self._group = group
+        self._next_health_ns = self._clock_ns()
+
+    def _configure(self, cal: JointCalibration) -> None:
+        p, c = self.profile, self.config
+        self._write_verified(cal, p.reg("torque_enable"), 0)
+        lo, hi = cal.limit_ticks
+        eeprom: list[tuple[Register, int]] = [
+            (p.reg("return_delay_time"), c.return_delay_us // 2),
+            (p.min_limit, lo),
+            (p.max_limit, hi),
+        ]
+        if p.has("operating_mode"):
+            eeprom.append((p.reg("operating_mode"), 3))  # position control
+        for reg, value in eeprom:
+            # EEPROM wears out: write only what differs.
+            if self._read(cal, reg) != value:
+                self._write_verified(cal, reg, value)
+        speed = round(c.speed_limit_rpm * 2 * math.pi / 60 / p.speed_unit_rad_s)
+        self._write_verified(cal, p.speed_limit, min(speed, p.speed_limit.maximum))
+        for reg_name, value in self._gains():
+            self._write_verified(cal, p.reg(reg_name), value)
+        # Hold where it is: a stale goal would make torque-on jump.
+        here = self._read(cal, p.present_position)
+        self._write_verified(cal, p.goal_position, min(max(here, lo), hi))
+        self._write_verified(cal, p.reg("torque_enable"), 1)
+
+    def _gains(self) -> list[tuple[str, int]]:
+        c, p = self.config, self.profile
+        out: list[tuple[str, int]] = []
+        if p.has("cw_compliance_margin"):
+            if c.compliance_margin is not None:
+                out += [("cw_compliance_margin", c.compliance_margin),
+                        ("ccw_compliance_margin", c.compliance_margin)]
+            if c.compliance_slope is not None:
+                out += [("cw_compliance_slope", c.compliance_slope),
+                        ("ccw_compliance_slope", c.compliance_slope)]
+            return out
+        for name, value in zip(p.gains, (c.p_gain, c.i_gain, c.d_gain), strict=True):
+            if value is not None:
+                if value > p.reg(name).maximum:
+                    raise ConfigError(f"servos: gain {value} above {p.title} {name} maximum "
+                                      f"{p.reg(name).maximum}")
+                out.append((name, value))
+        return out
+
+    def _shutdown(self) -> None:
+        """Park both joints, then torque off; skipped if the port is down."""
+        if self._port is None or self._group is None:
+            _log.warning("servo port down at shutdown: cannot park or release torque")
+            return
+        p = self.profile
+        size = p.goal_position.size
+        try:
+            park = {cal.dxl_id: cal.to_ticks(cal.clamp(cal.park_rad)) for cal in self.joints}
+            for dxl_id, ticks in park.items():
+                self._group.changeParam(dxl_id, list(ticks.to_bytes(size, "little")))
+            self._group.txPacket()
+            deadline = time.monotonic() + PARK_TIMEOUT_S
+            while time.monotonic() < deadline:
+                near = True
+                for cal in self.joints:
+                    data, result, _ = self._ph.readTxRx(
+                        self._port, cal.dxl_id, p.present_position.address,
+                        p.present_position.size)
+                    here = int.from_bytes(bytes(data), "little") if data else None
+                    if result != sdk.COMM_SUCCESS or here is None or \
+                            abs(here - park[cal.dxl_id]) > PARK_TOLERANCE_TICKS:
+                        near = False
+                if near:
+                    break
+                time.sleep(PARK_POLL_S)
+            torque = p.reg("torque_enable")
+            for cal in self.joints:
+                self._ph.write1ByteTxOnly(self._port, cal.dxl_id, torque.address, 0)
+            for cal in self.joints:
+                if self._read(cal, torque) != 0:
+                    _log.warning("torque still on after shutdown", joint=cal.name)
+            _log.info("servos parked, torque off", park_ticks=park)
+        except _PORT_ERRORS as err:
+            _log.warning("servo shutdown failed", error=str(err))
+        finally:
+            self._close_port()

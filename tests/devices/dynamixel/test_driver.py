@@ -1,0 +1,215 @@
+"""The Dynamixel driver end to end against the byte-level simulator, every profile."""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import threading
+import time
+from collections.abc import AsyncIterator
+from pathlib import Path
+
+import pytest
+
+from laserturret.config.servos import JointConfig, ServosConfig
+from laserturret.devices.dynamixel.driver import DynamixelServoBus, JointCalibration
+from laserturret.devices.dynamixel.profiles import AX12, MX64_P1, MX64_P2, PROFILES
+from laserturret.devices.servo_bus import BusState, ServoBus, create_servo_bus
+from laserturret.errors import ConfigError, DeviceInitError, DeviceNotFoundError
+from laserturret.sim.servo_bus import Faults, SimServoBus, SimulatedServoBus
+
+# 10 s of streaming at 50 Hz; each tick waits for its write, not for wall-clock time.
+STREAM_TICKS = 500
+TICK_NS = 20_000_000
+
+
+def config(profile: str, **kw: object) -> ServosConfig:
+    return ServosConfig(profile=profile, health_period_s=0.05, **kw)  # type: ignore[arg-type]
+
+
+async def wait_for(cond: object, timeout_s: float = 5.0) -> None:
+    async with asyncio.timeout(timeout_s):
+        while not cond():  # type: ignore[operator]
+            await asyncio.sleep(0.005)
+
+
+@pytest.fixture(params=list(PROFILES))
+async def rig(request: pytest.FixtureRequest,
+              tmp_path: Path) -> AsyncIterator[tuple[SimServoBus, DynamixelServoBus]]:
+    cfg = config(request.param)
+    sim = SimServoBus(PROFILES[request.param], ids=(1, 2), link=tmp_path / "ttyDXL")
+    await sim.start()
+    bus = DynamixelServoBus(cfg, port=sim.path)
+    try:
+        yield sim, bus
+    finally:
+        await bus.close()
+        await sim.close()
+    assert bus._thread is not None and not bus._thread.is_alive()
+    assert not (tmp_path / "ttyDXL").exists()
+
+
+async def test_start_stream_readback_shutdown(
+        rig: tuple[SimServoBus, DynamixelServoBus]) -> None:
+    sim, bus = rig
+    p = sim.profile
+    await bus.start()
+    assert bus.state is BusState.STREAMING
+    for cal in bus.joints:
+        servo = sim.servo(cal.dxl_id)
+        assert servo.torque_enabled
+        assert servo.status_return_level == 1
+        assert servo.return_delay_s == 0.0
+        lo, hi = cal.limit_ticks
+        assert (servo._get(p.min_limit.name), servo._get(p.max_limit.name)) == (lo, hi)
+
+    replies_before = sim.stats().replies
+    health_before = bus.status().health_reads
+    t0 = time.monotonic_ns()
+    expected: list[dict[int, int]] = []
+    for k in range(STREAM_TICKS):
+        pan = 0.6 * math.sin(2 * math.pi * k / STREAM_TICKS)
+        tilt = 0.5 + 0.3 * math.sin(4 * math.pi * k / STREAM_TICKS)
+        result = bus.command(pan, tilt, t0 + k * TICK_NS)
+        assert result.accepted and not result.clamped
+        expected.append({1: bus.pan.to_ticks(pan), 2: bus.tilt.to_ticks(tilt)})
+        await wait_for(lambda k=k: bus.status().sent == k + 1)
+    await wait_for(lambda: sim.stats().sync_writes == STREAM_TICKS)
+    st = bus.status()
+    assert (st.sent, st.superseded, st.dropped, st.clamped) == (STREAM_TICKS, 0, 0, 0)
+    assert [goals for _, goals in list(sim.sync_history)[-STREAM_TICKS:]] == expected
+    # Streaming got no replies: every reply on the bus answered a health read (one may
+    # be in flight at either snapshot).
+    replies = sim.stats().replies - replies_before
+    assert abs(replies - (bus.status().health_reads - health_before)) <= 1
+
+    # Read-back: the health of both joints converges on the last command.
+    last_pan, last_tilt = bus.pan.to_rad(expected[-1][1]), bus.tilt.to_rad(expected[-1][2])
+    tol = 2 * p.rad_per_tick
+    await wait_for(lambda: (s := bus.status()).pan is not None and s.tilt is not None
+                   and abs(s.pan.position_rad - last_pan) <= tol
+                   and abs(s.tilt.position_rad - last_tilt) <= tol)
+    health = bus.status().pan
+    assert health is not None
+    assert health.voltage_v == pytest.approx(12.0) and health.temperature_c == 32.0
+
+    await bus.close()
+    assert bus.state is BusState.CLOSED
+    for cal in bus.joints:
+        servo = sim.servo(cal.dxl_id)
+        assert not servo.torque_enabled
+        assert servo.goal_ticks == cal.to_ticks(cal.park_rad)
+        assert abs(servo.present_ticks - servo.goal_ticks) <= 4
+
+
+async def test_soft_limits_clamp_and_never_send_outside(
+        rig: tuple[SimServoBus, DynamixelServoBus]) -> None:
+    sim, bus = rig
+    await bus.start()
+    result = bus.command(math.radians(170.0), math.radians(-20.0), time.monotonic_ns())
+    assert result.accepted and result.clamped
+    assert result.pan_rad == pytest.approx(math.radians(145.0))
+    assert result.tilt_rad == pytest.approx(0.0)
+    await wait_for(lambda: sim.stats().sync_writes >= 1)
+    assert sim.servo(1).goal_ticks == bus.pan.to_ticks(math.radians(145.0))
+    assert sim.servo(2).goal_ticks == bus.tilt.to_ticks(0.0)
+    bad = bus.command(math.nan, 0.1, time.monotonic_ns())
+    assert not bad.accepted
+    st = bus.status()
+    assert (st.clamped, st.rejected) == (1, 1)
+
+
+async def test_model_mismatch_is_a_clear_error(tmp_path: Path) -> None:
+    async with SimServoBus(MX64_P1, link=tmp_path / "tty") as sim:
+        bus = DynamixelServoBus(config("ax12"), port=sim.path)
+        with pytest.raises(DeviceInitError,
+                           match=r"pan servo id 1: register 0 \(model number\) reads 310 "
+                                 r"\(MX-64 \(1.0 firmware\)\); config profile 'ax12' expects 12"):
+            await bus.start()
+        assert bus.state is BusState.FAILED
+        assert bus._thread is not None and not bus._thread.is_alive()
+
+
+async def test_dead_bus_names_servo_and_step(tmp_path: Path) -> None:
+    async with SimServoBus(AX12, link=tmp_path / "tty", faults=Faults(drop_tx=1.0)) as sim:
+        bus = DynamixelServoBus(config("ax12"), port=sim.path)
+        with pytest.raises(DeviceInitError, match=r"pan servo id 1: PING: .*"):
+            await bus.start()
+
+
+async def test_missing_servo_is_named(tmp_path: Path) -> None:
+    async with SimServoBus(MX64_P2, ids=(1,), link=tmp_path / "tty") as sim:
+        bus = DynamixelServoBus(config("mx64-p2"), port=sim.path)
+        with pytest.raises(DeviceInitError, match=r"tilt servo id 2: PING"):
+            await bus.start()
+        assert not sim.servo(1).torque_enabled or sim.servo(1).status_return_level == 2
+
+
+async def test_missing_port(tmp_path: Path) -> None:
+    bus = DynamixelServoBus(config("mx64-p2"), port=str(tmp_path / "nothing"))
+    with pytest.raises(DeviceNotFoundError, match="nothing"):
+        await bus.start()
+
+
+async def test_reopen_with_backoff_after_unplug(tmp_path: Path) -> None:
+    async with SimServoBus(MX64_P2, link=tmp_path / "tty") as sim:
+        bus = DynamixelServoBus(config("mx64-p2"), port=sim.path)
+        await bus.start()
+        try:
+            await sim.unplug()
+            await wait_for(lambda: (bus.command(0.1, 0.2, time.monotonic_ns()) and
+                                    bus.state is BusState.RECONNECTING))
+            assert not bus.command(0.1, 0.2, time.monotonic_ns()).accepted
+            assert bus.status().dropped >= 1
+            await sim.replug()
+            await wait_for(lambda: bus.state is BusState.STREAMING)
+            assert bus.status().reconnects == 1
+            # Re-configured from scratch on the new port, and streaming again.
+            assert sim.servo(1).status_return_level == 1
+            before = sim.stats().sync_writes
+            assert bus.command(0.3, 0.4, time.monotonic_ns()).accepted
+            await wait_for(lambda: sim.stats().sync_writes > before)
+            assert sim.servo(1).goal_ticks == bus.pan.to_ticks(0.3)
+        finally:
+            await bus.close()
+
+
+async def test_config_backend_sim_is_a_servo_bus() -> None:
+    bus = create_servo_bus(ServosConfig(backend="sim", health_period_s=0.05))
+    assert isinstance(bus, SimulatedServoBus) and isinstance(bus, ServoBus)
+    await bus.start()
+    try:
+        assert bus.command(0.2, 0.3, time.monotonic_ns()).accepted
+        await wait_for(lambda: bus.status().sent == 1)
+        assert bus.sim.servo(2).goal_ticks == 2048 + round(
+            math.radians(90.0 - math.degrees(0.3)) / MX64_P2.rad_per_tick)
+    finally:
+        await bus.close()
+    assert bus.status().state is BusState.CLOSED
+    assert not bus.sim.plugged
+    assert not any(t.name == "servo-bus" for t in threading.enumerate())
+
+
+# --- calibration (pure) ----------------------------------------------------------------
+
+
+def test_calibration_listing_b5_flips_tilt() -> None:
+    tilt = JointCalibration("tilt", ServosConfig().tilt, MX64_P2)
+    # Beam straight down = servo 90 deg from centre; horizontal = centre.
+    assert tilt.to_ticks(0.0) == 2048 + 1024
+    assert tilt.to_ticks(math.pi / 2) == 2048
+    assert tilt.to_rad(tilt.to_ticks(0.7)) == pytest.approx(0.7, abs=MX64_P2.rad_per_tick)
+    pan = JointCalibration("pan", ServosConfig().pan, AX12)
+    assert pan.to_ticks(0.0) == 512
+    assert pan.to_ticks(math.radians(30.0)) > 512
+
+
+def test_soft_limit_outside_mechanical_range_is_refused() -> None:
+    joint = JointConfig(id=1, min_deg=-160.0, max_deg=160.0)
+    with pytest.raises(ConfigError, match=r"servos.pan.min_deg: maps to servo tick -?\d+"):
+        JointCalibration("pan", joint, AX12)
+
+
+def test_same_ids_refused() -> None:
+    with pytest.raises(ValueError, match="must differ"):
+        ServosConfig(tilt=JointConfig(id=1, min_deg=0.0, max_deg=88.0))
