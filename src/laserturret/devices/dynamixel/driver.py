@@ -28,6 +28,7 @@ from typing import Any, TypeVar
 
 import dynamixel_sdk as sdk
 import serial
+from structlog.typing import FilteringBoundLogger
 
 from laserturret.config.servos import JointConfig, ServosConfig
 from laserturret.devices.dynamixel.profiles import (
@@ -52,7 +53,11 @@ from laserturret.errors import (
 )
 from laserturret.log import get_logger
 
-_log = get_logger("devices.dynamixel")
+
+def _log() -> FilteringBoundLogger:
+    # Looked up at each use: get_logger() binds to the logging configuration of the
+    # moment, and modules are imported before the CLI configures logging.
+    return get_logger("devices.dynamixel")
 T = TypeVar("T")
 
 # Start-up pings, reads and ~20 verified writes per servo, each at most the SDK's 34 ms
@@ -78,6 +83,8 @@ REOPEN_BACKOFF_MAX_S = 2.0
 IDLE_WAKE_S = 0.1
 # How often the worker logs a summary of anomalies (clamps, late, superseded).
 SUMMARY_PERIOD_S = 1.0
+# Longest single wait inside the SDK's reply polling loop (see _open).
+SERIAL_POLL_WAIT_S = 0.001
 # What pyserial and termios raise when the adapter has gone (tcflush gives termios.error).
 _PORT_ERRORS = (OSError, termios.error, serial.SerialException)
 # Status Return Level used while streaming: reads answered, writes never.
@@ -280,7 +287,7 @@ class DynamixelServoBus:
             async with asyncio.timeout(CLOSE_TIMEOUT_S):
                 await self._submit(self._shutdown)
         except (DeviceError, TimeoutError) as err:
-            _log.warning("servo shutdown incomplete", error=str(err))
+            _log().warning("servo shutdown incomplete", error=str(err))
         await self._stop_thread()
         self._set_state(BusState.CLOSED)
 
@@ -304,7 +311,7 @@ class DynamixelServoBus:
 
     def _set_state(self, state: BusState) -> None:
         if state is not self._state:
-            _log.info("servo bus state", old=self._state.value, new=state.value,
+            _log().info("servo bus state", old=self._state.value, new=state.value,
                       port=self.port_name)
             self._state = state
 
@@ -388,13 +395,13 @@ class DynamixelServoBus:
     def _summary(self) -> None:
         now = (self._clamped, self._late, self._superseded)
         if now != self._logged:
-            _log.warning("servo command anomalies", clamped=self._clamped, late=self._late,
+            _log().warning("servo command anomalies", clamped=self._clamped, late=self._late,
                          superseded=self._superseded, sent=self._sent)
             self._logged = now
 
     def _lost(self, err: BaseException) -> None:
         self._last_error = f"port {self.port_name} lost: {err}"
-        _log.warning("servo port lost", port=self.port_name, error=str(err))
+        _log().warning("servo port lost", port=self.port_name, error=str(err))
         self._close_port()
         self._set_state(BusState.RECONNECTING)
         self._queue.put(_WAKE)
@@ -438,6 +445,11 @@ class DynamixelServoBus:
         if not ok:
             raise DeviceInitError(f"servo port {self.port_name}: baud {self.baud} is not "
                                   "supported by dynamixel-sdk")
+        # The SDK polls a timeout=0 port in a pure-Python loop while it waits for a reply,
+        # holding the GIL (and starving the event loop thread). A short blocking read
+        # timeout makes each poll sleep in select() instead; its own packet timeout
+        # still decides when a reply is missing.
+        port.ser.timeout = SERIAL_POLL_WAIT_S
         self._port = port
         self._ph = sdk.PacketHandler(1.0 if self.profile.protocol == 1 else 2.0)
 
@@ -492,7 +504,7 @@ class DynamixelServoBus:
                     f"{p.key!r} expects {p.model_number} ({p.title})")
             firmware = self._read(cal, p.reg("firmware_version"))
             self._configure(cal)
-            _log.info("servo configured", joint=cal.name, id=cal.dxl_id, model=model,
+            _log().info("servo configured", joint=cal.name, id=cal.dxl_id, model=model,
                       firmware=firmware, limits_ticks=cal.limit_ticks)
         group = sdk.GroupSyncWrite(self._port, self._ph, p.goal_position.address,
                                    p.goal_position.size)
@@ -556,7 +568,7 @@ class DynamixelServoBus:
     def _shutdown(self) -> None:
         """Park both joints, then torque off; skipped if the port is down."""
         if self._port is None or self._group is None:
-            _log.warning("servo port down at shutdown: cannot park or release torque")
+            _log().warning("servo port down at shutdown: cannot park or release torque")
             return
         p = self.profile
         size = p.goal_position.size
@@ -584,9 +596,9 @@ class DynamixelServoBus:
                 self._ph.write1ByteTxOnly(self._port, cal.dxl_id, torque.address, 0)
             for cal in self.joints:
                 if self._read(cal, torque) != 0:
-                    _log.warning("torque still on after shutdown", joint=cal.name)
-            _log.info("servos parked, torque off", park_ticks=park)
+                    _log().warning("torque still on after shutdown", joint=cal.name)
+            _log().info("servos parked, torque off", park_ticks=park)
         except _PORT_ERRORS as err:
-            _log.warning("servo shutdown failed", error=str(err))
+            _log().warning("servo shutdown failed", error=str(err))
         finally:
             self._close_port()

@@ -1,0 +1,167 @@
+"""Benchmark: no-ack SyncWrite streaming through the simulated servo bus.
+
+Prints one JSON line:
+
+* ``max_rate_hz``: highest command rate (of RATES_HZ) sustained for RUN_S with no command
+  superseded, dropped, late (on the wire later than one period after the call) or
+  missing at the simulator;
+* ``bytes_per_tick``: bytes of one SyncWrite carrying both goals;
+* ``bus_occupancy_50hz``: fraction of a 1 Mbit/s bus those bytes take at 50 Hz;
+* ``loop_stall_p99_us``: 99th percentile of the time ``command()`` holds the event loop.
+
+The simulator runs as its own process (``laserturret sim servos``), as hardware would be
+outside ours; the driver's worker runs in its thread and the ticks on the main loop, as
+in the daemon. A fresh simulator per run counts the SyncWrites that arrived. Each rate
+gets up to ATTEMPTS runs (best of, for a shared machine); the stall percentile is taken
+over the clean runs.
+Usage: ``PYTHONPATH=src python scripts/bench_dynamixel.py [--profile mx64-p2]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+RATES_HZ = (50, 100, 250, 500, 750, 1000, 2000, 4000)
+# Each rate runs this long (and at least MIN_COMMANDS commands).
+RUN_S = 1.0
+MIN_COMMANDS = 200
+# The machine is shared: a rate counts as sustained if one of this many runs is clean.
+ATTEMPTS = 3
+# Time for the last SyncWrite to reach the simulator after a run.
+SETTLE_S = 0.2
+# The simulator process must be up within this time.
+SIM_START_TIMEOUT_S = 20.0
+BUS_BPS = 1_000_000
+BITS_PER_BYTE = 10
+
+
+def _sync_write_bytes(profile_key: str) -> int:
+    from laserturret.devices.dynamixel.codec import (
+        BROADCAST_ID,
+        Inst,
+        Instruction,
+        encode_instruction,
+        sync_write_params,
+    )
+    from laserturret.devices.dynamixel.profiles import get_profile
+
+    p = get_profile(profile_key)
+    goal = p.goal_position
+    params = sync_write_params(p.protocol, goal.address, goal.size,
+                               {1: bytes(goal.size), 2: bytes(goal.size)})
+    return len(encode_instruction(Instruction(p.protocol, BROADCAST_ID, Inst.SYNC_WRITE,
+                                              params)))
+
+
+def _start_sim(profile_key: str, link: Path) -> subprocess.Popen[str]:
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "laserturret", "--log-format", "json", "sim", "servos",
+         "--profile", profile_key, "--link", str(link)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=os.environ.copy())
+    deadline = time.monotonic() + SIM_START_TIMEOUT_S
+    while not link.exists():
+        if proc.poll() is not None or time.monotonic() > deadline:
+            proc.kill()
+            raise RuntimeError(f"simulator did not start: {proc.communicate()[1]}")
+        time.sleep(0.02)
+    return proc
+
+
+def _stop_sim(proc: subprocess.Popen[str]) -> int:
+    """Stop the simulator; return the number of SyncWrites it received."""
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=SIM_START_TIMEOUT_S)
+    for line in err.splitlines():
+        if line.startswith("{"):
+            event = json.loads(line)
+            if event.get("event") == "sim servo bus stopped":
+                return int(event["sync_writes"])
+    raise RuntimeError(f"no statistics from the simulator: {err}")
+
+
+async def _run_rate(profile_key: str, link: Path, rate_hz: int,
+                    stalls_ns: list[int]) -> bool:
+    from laserturret.config.servos import ServosConfig
+    from laserturret.devices.dynamixel.driver import DynamixelServoBus
+
+    period_ns = round(1e9 / rate_hz)
+    n = max(MIN_COMMANDS, round(rate_hz * RUN_S))
+    proc = _start_sim(profile_key, link)
+    try:
+        bus = DynamixelServoBus(ServosConfig(profile=profile_key),  # type: ignore[arg-type]
+                                port=str(link), late_after_ns=period_ns)
+        await bus.start()
+        try:
+            start = time.monotonic_ns() + period_ns
+            for k in range(n):
+                delay = (start + k * period_ns - time.monotonic_ns()) * 1e-9
+                await asyncio.sleep(max(0.0, delay))
+                pan = 0.5 * math.sin(2 * math.pi * k / n)
+                tilt = 0.6 + 0.2 * math.cos(2 * math.pi * k / n)
+                t0 = time.perf_counter_ns()
+                bus.command(pan, tilt, time.monotonic_ns())
+                stalls_ns.append(time.perf_counter_ns() - t0)
+            await asyncio.sleep(SETTLE_S)
+            st = bus.status()
+        finally:
+            await bus.close()
+    finally:
+        # Minus the one SyncWrite that parks the joints at close.
+        received = _stop_sim(proc) - 1
+    ok = st.sent == n and st.superseded == 0 and st.late == 0 and st.dropped == 0
+    print(f"rate {rate_hz} Hz: sent {st.sent}/{n}, received {received}, superseded "
+          f"{st.superseded}, late {st.late}", file=sys.stderr)
+    return ok and received == n
+
+
+async def _bench(profile_key: str) -> dict[str, object]:
+    max_rate = 0
+    stalls: list[int] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        link = Path(tmp) / "ttyDXL"
+        for rate in RATES_HZ:
+            for _ in range(ATTEMPTS):
+                run_stalls: list[int] = []
+                if await _run_rate(profile_key, link, rate, run_stalls):
+                    break
+            else:
+                break
+            max_rate = rate
+            stalls += run_stalls
+    stalls.sort()
+    p99_us = stalls[int(0.99 * (len(stalls) - 1))] / 1000 if stalls else math.nan
+    nbytes = _sync_write_bytes(profile_key)
+    return {
+        "max_rate_hz": max_rate,
+        "bytes_per_tick": nbytes,
+        "bus_occupancy_50hz": round(nbytes * BITS_PER_BYTE * 50 / BUS_BPS, 5),
+        "loop_stall_p99_us": round(p99_us, 1),
+        "profile": profile_key,
+    }
+
+
+def main() -> None:
+    """Run the benchmark and print its JSON line."""
+    parser = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    parser.add_argument("--profile", choices=("ax12", "mx64-p1", "mx64-p2"),
+                        default="mx64-p2")
+    args = parser.parse_args()
+    # Configure logging (to stderr) before the package's modules are imported.
+    from laserturret.log import configure_logging
+
+    configure_logging("json", "warning")
+    print(json.dumps(asyncio.run(_bench(args.profile))))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,14 @@
+"""``laserturret sim ...``: run a device simulator on its own."""
+
+from __future__ import annotations
+
+import argparse
+
+from laserturret.cli import sim_servos
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``sim`` command group; each device module adds its subcommand."""
+    group = sub.add_parser("sim", help="run a simulated device that speaks its real protocol")
+    cmds = group.add_subparsers(dest="sim_command", metavar="DEVICE", required=True)
+    sim_servos.register_sim(cmds)

@@ -1,0 +1,70 @@
+"""``laserturret sim servos``: the simulated turret servo bus on a pty.
+
+Any Dynamixel tool or the SDK can open ``--link`` as if it were a USB adapter. Runs
+until SIGINT or SIGTERM, then removes the pty and its link and exits 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import dataclasses
+import signal
+
+from structlog.typing import FilteringBoundLogger
+
+from laserturret.cli import EXIT_NO_ANSWER, EXIT_OK
+from laserturret.config import load_settings
+from laserturret.devices.dynamixel.profiles import PROFILES, get_profile
+from laserturret.errors import DeviceError
+from laserturret.log import get_logger
+from laserturret.sim.servo_bus import SimServoBus
+
+DEFAULT_LINK = "/tmp/laserturret-servos"
+
+
+
+def _log() -> FilteringBoundLogger:
+    # Looked up at each use: get_logger() binds to the logging configuration of the
+    # moment, and modules are imported before the CLI configures logging.
+    return get_logger("cli.sim_servos")
+
+
+def register_sim(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add ``servos`` under ``laserturret sim``."""
+    p = sub.add_parser("servos", help="simulated Dynamixel turret bus (pan, tilt) on a pty")
+    p.add_argument("--profile", choices=sorted(PROFILES),
+                   help="servo model (default: servos.profile of the configuration)")
+    p.add_argument("--link", default=DEFAULT_LINK,
+                   help=f"symlink to expose the pty at (default {DEFAULT_LINK})")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    settings = load_settings(args.config)
+    profile = get_profile(args.profile or settings.servos.profile)
+    ids = (settings.servos.pan.id, settings.servos.tilt.id)
+    try:
+        return asyncio.run(_serve(SimServoBus(profile, ids=ids, link=args.link)))
+    except DeviceError as err:
+        _log().error("sim servo bus failed", error=str(err))
+        return EXIT_NO_ANSWER
+
+
+async def _serve(bus: SimServoBus) -> int:
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+    try:
+        await bus.start()
+        print(f"{bus.profile.title} (protocol {bus.profile.protocol}.0) ids "
+              f"{' '.join(str(s.dxl_id) for s in bus.servos)} at {bus.path}; "
+              f"baud {bus.profile.default_baud}", flush=True)
+        await stop.wait()
+    finally:
+        await bus.close()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.remove_signal_handler(sig)
+    _log().info("sim servo bus stopped", **dataclasses.asdict(bus.stats()))
+    return EXIT_OK

@@ -1,0 +1,54 @@
+"""``laserturret sim servos``: a real process serving a pty the SDK can use."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import dynamixel_sdk as sdk
+import pytest
+
+from laserturret.devices.dynamixel.profiles import PROFILES
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _wait_for_link(link: Path, proc: subprocess.Popen[str], timeout_s: float = 20.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not link.exists():
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "simulator did not come up"
+        time.sleep(0.05)
+
+
+@pytest.mark.parametrize(("profile", "sig"), [("ax12", signal.SIGINT),
+                                               ("mx64-p2", signal.SIGTERM)])
+def test_sim_servos_serves_the_sdk_and_exits_cleanly(tmp_path: Path, profile: str,
+                                                     sig: signal.Signals) -> None:
+    link = tmp_path / "ttyDXL"
+    env = {**os.environ, "PYTHONPATH": str(REPO / "src")}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "laserturret", "--log-format", "json", "sim", "servos",
+         "--profile", profile, "--link", str(link)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        _wait_for_link(link, proc)
+        port = sdk.PortHandler(str(link))
+        assert port.openPort()
+        ph = sdk.PacketHandler(1.0 if PROFILES[profile].protocol == 1 else 2.0)
+        assert ph.ping(port, 1)[0] == PROFILES[profile].model_number
+        assert ph.ping(port, 2)[0] == PROFILES[profile].model_number
+        port.closePort()
+        proc.send_signal(sig)
+        out, _ = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0
+    assert str(link) in out
+    assert not link.exists()

@@ -1,0 +1,70 @@
+"""The pty helper: raw bytes both ways, the link, non-blocking reads, clean close."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import select
+from pathlib import Path
+
+import pytest
+
+from laserturret.errors import DeviceError
+from laserturret.sim.pty import Pty
+
+# Bytes a cooked tty would eat or rewrite: INTR, CR, LF, XON, XOFF, EOF, 0xFF.
+BINARY = bytes([0x03, 0x0D, 0x0A, 0x11, 0x13, 0x04, 0xFF, 0x00, 0x7F])
+
+
+def test_binary_bytes_pass_unchanged_both_ways(tmp_path: Path) -> None:
+    with Pty(tmp_path / "link") as pty:
+        fd = os.open(pty.path, os.O_RDWR | os.O_NOCTTY)
+        try:
+            os.write(fd, BINARY)
+            assert select.select([pty.master_fd], [], [], 1.0)[0]
+            assert pty.read() == BINARY
+            assert pty.write(BINARY) == len(BINARY)
+            assert select.select([fd], [], [], 1.0)[0]
+            assert os.read(fd, 64) == BINARY
+        finally:
+            os.close(fd)
+        assert pty.read() == b""  # nothing pending: returns at once
+
+
+def test_link_points_at_slave_and_is_removed(tmp_path: Path) -> None:
+    link = tmp_path / "link"
+    link.symlink_to("/nonexistent/stale")
+    pty = Pty(link)
+    assert os.readlink(link) == pty.slave_name
+    pty.close()
+    assert not link.exists() and not link.is_symlink()
+    pty.close()  # idempotent
+
+
+def test_refuses_to_replace_a_regular_file(tmp_path: Path) -> None:
+    f = tmp_path / "file"
+    f.write_text("keep me")
+    with pytest.raises(DeviceError, match="not a symlink"):
+        Pty(f)
+    assert f.read_text() == "keep me"
+
+
+def test_full_buffer_drops_instead_of_blocking() -> None:
+    with Pty() as pty:
+        chunk = bytes(4096)
+        sent = sum(pty.write(chunk) for _ in range(64))
+        assert sent < 64 * len(chunk)
+        assert pty.tx_dropped == 64 * len(chunk) - sent
+
+
+async def test_add_reader_delivers_on_the_loop() -> None:
+    got: asyncio.Queue[bytes] = asyncio.Queue()
+    with Pty() as pty:
+        pty.add_reader(asyncio.get_running_loop(), got.put_nowait)
+        fd = os.open(pty.path, os.O_RDWR | os.O_NOCTTY)
+        try:
+            os.write(fd, b"\xff\xff\x01")
+            async with asyncio.timeout(2.0):
+                assert await got.get() == b"\xff\xff\x01"
+        finally:
+            os.close(fd)
