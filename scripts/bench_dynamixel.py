@@ -146,7 +146,6 @@ async def _bench(profile_key: str) -> dict[str, object]:
         "bytes_per_tick": nbytes,
         "bus_occupancy_50hz": round(nbytes * BITS_PER_BYTE * 50 / BUS_BPS, 5),
         "loop_stall_p99_us": round(p99_us, 1),
-        "profile": profile_key,
     }
 
 
@@ -160,6 +159,7 @@ def main() -> None:
     from laserturret.log import configure_logging
 
     configure_logging("json", "warning")
+    print(f"profile {args.profile}", file=sys.stderr)
     print(json.dumps(asyncio.run(_bench(args.profile))))
 
 

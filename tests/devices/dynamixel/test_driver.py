@@ -142,7 +142,9 @@ async def test_missing_servo_is_named(tmp_path: Path) -> None:
         bus = DynamixelServoBus(config("mx64-p2"), port=sim.path)
         with pytest.raises(DeviceInitError, match=r"tilt servo id 2: PING"):
             await bus.start()
-        assert not sim.servo(1).torque_enabled or sim.servo(1).status_return_level == 2
+        # The pan servo was configured before tilt failed: its torque is off again.
+        assert sim.servo(1).status_return_level == 2
+        assert not sim.servo(1).torque_enabled
 
 
 async def test_missing_port(tmp_path: Path) -> None:

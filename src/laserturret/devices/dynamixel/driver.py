@@ -484,9 +484,27 @@ class DynamixelServoBus:
         self._port.clearPort()
 
     def _startup(self) -> None:
-        """Open, check the model, configure with verified writes, arm streaming."""
+        """Open, check the model, configure with verified writes, arm streaming.
+
+        On failure, torque goes off on every joint that can still hear us.
+        """
         self._close_port()
         self._open()
+        try:
+            self._configure_all()
+        except BaseException:
+            self._torque_off_best_effort()
+            raise
+
+    def _torque_off_best_effort(self) -> None:
+        torque = self.profile.reg("torque_enable")
+        for cal in self.joints:
+            try:
+                self._write_unanswered(cal, torque, 0)
+            except _PORT_ERRORS:
+                return
+
+    def _configure_all(self) -> None:
         p = self.profile
         srl = p.reg("status_return_level")
         for cal in self.joints:
