@@ -41,6 +41,7 @@ ATTEMPTS = 3
 SETTLE_S = 0.2
 # The simulator process must be up within this time.
 SIM_START_TIMEOUT_S = 20.0
+# Servos and adapter at 1 Mbit/s (thesis 2.1.4; the occupancy figure assumes it too).
 BUS_BPS = 1_000_000
 BITS_PER_BYTE = 10
 
@@ -66,7 +67,7 @@ def _sync_write_bytes(profile_key: str) -> int:
 def _start_sim(profile_key: str, link: Path) -> subprocess.Popen[str]:
     proc = subprocess.Popen(
         [sys.executable, "-m", "laserturret", "--log-format", "json", "sim", "servos",
-         "--profile", profile_key, "--link", str(link)],
+         "--profile", profile_key, "--link", str(link), "--baud", str(BUS_BPS)],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=os.environ.copy())
     deadline = time.monotonic() + SIM_START_TIMEOUT_S
     while not link.exists():
@@ -98,8 +99,8 @@ async def _run_rate(profile_key: str, link: Path, rate_hz: int,
     n = max(MIN_COMMANDS, round(rate_hz * RUN_S))
     proc = _start_sim(profile_key, link)
     try:
-        bus = DynamixelServoBus(ServosConfig(profile=profile_key),  # type: ignore[arg-type]
-                                port=str(link), late_after_ns=period_ns)
+        cfg = ServosConfig(profile=profile_key, baud=BUS_BPS)  # type: ignore[arg-type]
+        bus = DynamixelServoBus(cfg, port=str(link), late_after_ns=period_ns)
         await bus.start()
         try:
             start = time.monotonic_ns() + period_ns

@@ -37,6 +37,8 @@ def register_sim(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> No
                    help="servo model (default: servos.profile of the configuration)")
     p.add_argument("--link", default=DEFAULT_LINK,
                    help=f"symlink to expose the pty at (default {DEFAULT_LINK})")
+    p.add_argument("--baud", type=int,
+                   help="the servos' bit rate (default: servos.baud, else the profile's)")
     p.set_defaults(func=_run)
 
 
@@ -44,14 +46,16 @@ def _run(args: argparse.Namespace) -> int:
     settings = load_settings(args.config)
     profile = get_profile(args.profile or settings.servos.profile)
     ids = (settings.servos.pan.id, settings.servos.tilt.id)
+    baud = args.baud or settings.servos.baud or profile.default_baud
     try:
-        return asyncio.run(_serve(SimServoBus(profile, ids=ids, link=args.link)))
+        bus = SimServoBus(profile, ids=ids, link=args.link, baud_bps=baud)
+        return asyncio.run(_serve(bus, baud))
     except DeviceError as err:
         _log().error("sim servo bus failed", error=str(err))
         return EXIT_NO_ANSWER
 
 
-async def _serve(bus: SimServoBus) -> int:
+async def _serve(bus: SimServoBus, baud: int) -> int:
     stop = asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -60,7 +64,7 @@ async def _serve(bus: SimServoBus) -> int:
         await bus.start()
         print(f"{bus.profile.title} (protocol {bus.profile.protocol}.0) ids "
               f"{' '.join(str(s.dxl_id) for s in bus.servos)} at {bus.path}; "
-              f"baud {bus.profile.default_baud}", flush=True)
+              f"baud {baud}", flush=True)
         await stop.wait()
     finally:
         await bus.close()

@@ -315,15 +315,20 @@ class SimServoBus:
         faults: fault injection, mutable while running.
         clock_ns: time source for the motion model.
         wire_timing: add the bytes' transmission time at the servo's baud rate to each
-            reply (a pty has no baud rate of its own).
+            reply (a pty has no baud rate of its own; requests are not delayed).
+        baud_bps: the servos' configured bit rate; ``None`` keeps the model's default.
     """
 
     def __init__(self, profile: ServoProfile, ids: Iterable[int] = (1, 2),
                  link: str | Path | None = None, faults: Faults | None = None,
                  clock_ns: Callable[[], int] = time.monotonic_ns,
-                 wire_timing: bool = True) -> None:
+                 wire_timing: bool = True, baud_bps: int | None = None) -> None:
         self.profile = profile
         self.servos = [SimServo(profile, i, clock_ns) for i in ids]
+        if baud_bps is not None:
+            value = profile.baud_register(baud_bps).to_bytes(1, "little")
+            for s in self.servos:
+                s.table[profile.reg("baud_rate").address] = value[0]
         self.link = Path(link) if link is not None else None
         self.faults = faults if faults is not None else Faults()
         self.wire_timing = wire_timing
@@ -643,8 +648,10 @@ class SimulatedServoBus:
                  faults: Faults | None = None,
                  clock_ns: Callable[[], int] = time.monotonic_ns) -> None:
         self.config = config
-        self.sim = SimServoBus(get_profile(config.profile), ids=(config.pan.id, config.tilt.id),
-                               link=link, faults=faults, clock_ns=clock_ns)
+        profile = get_profile(config.profile)
+        self.sim = SimServoBus(profile, ids=(config.pan.id, config.tilt.id), link=link,
+                               faults=faults, clock_ns=clock_ns,
+                               baud_bps=config.baud or profile.default_baud)
         self.driver: DynamixelServoBus | None = None
 
     async def start(self) -> None:

@@ -27,10 +27,10 @@ def config(profile: str, **kw: object) -> ServosConfig:
     return ServosConfig(profile=profile, health_period_s=0.05, **kw)  # type: ignore[arg-type]
 
 
-async def wait_for(cond: object, timeout_s: float = 5.0) -> None:
+async def wait_for(cond: object, timeout_s: float = 5.0, poll_s: float = 0.005) -> None:
     async with asyncio.timeout(timeout_s):
         while not cond():  # type: ignore[operator]
-            await asyncio.sleep(0.005)
+            await asyncio.sleep(poll_s)
 
 
 @pytest.fixture(params=list(PROFILES))
@@ -73,7 +73,7 @@ async def test_start_stream_readback_shutdown(
         result = bus.command(pan, tilt, t0 + k * TICK_NS)
         assert result.accepted and not result.clamped
         expected.append({1: bus.pan.to_ticks(pan), 2: bus.tilt.to_ticks(tilt)})
-        await wait_for(lambda k=k: bus.status().sent == k + 1)
+        await wait_for(lambda k=k: bus.status().sent == k + 1, poll_s=0.0005)
     await wait_for(lambda: sim.stats().sync_writes == STREAM_TICKS)
     st = bus.status()
     assert (st.sent, st.superseded, st.dropped, st.clamped) == (STREAM_TICKS, 0, 0, 0)

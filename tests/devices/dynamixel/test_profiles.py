@@ -47,3 +47,11 @@ def test_registers_do_not_overlap() -> None:
 def test_unknown_profile() -> None:
     with pytest.raises(ConfigError, match="unknown servo profile 'xl320'"):
         get_profile("xl320")
+
+
+def test_baud_register_inverts_baud_bps() -> None:
+    assert AX12.baud_register(1_000_000) == 1
+    assert MX64_P1.baud_register(57600) == 34
+    assert MX64_P2.baud_register(57600) == 1 and MX64_P2.baud_register(1_000_000) == 3
+    with pytest.raises(ConfigError, match="AX-12A cannot run at 3000000"):
+        AX12.baud_register(3_000_000)

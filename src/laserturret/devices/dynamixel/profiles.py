@@ -151,6 +151,20 @@ class ServoProfile:
             return {250: 2_250_000, 251: 2_500_000, 252: 3_000_000}[register_value]
         return 2_000_000 // (register_value + 1)
 
+    def baud_register(self, bps: int) -> int:
+        """The Baud Rate register value for ``bps`` (within 3 %, as the servos tolerate).
+
+        Raises:
+            ConfigError: the model cannot run at that rate.
+        """
+        limit = {"ax12": 1_000_000}.get(self.key, 4_500_000 if self.protocol == 2 else 3_000_000)
+        candidates = [v for v in (range(8) if self.protocol == 2 else range(255))
+                      if self.baud_bps(v) <= limit]
+        best = min(candidates, key=lambda v: abs(self.baud_bps(v) - bps))
+        if abs(self.baud_bps(best) - bps) > 0.03 * bps:
+            raise ConfigError(f"{self.title} cannot run at {bps} bit/s")
+        return best
+
 
 _P1_COMMON_HEAD = (
     _ro("model_number", 0, 2),
