@@ -315,3 +315,16 @@ def test_faults_are_seeded() -> None:
     b = Faults(drop_rx=0.5, seed=3).apply(bytes(range(64)), 0.5, 0.0)
     assert a == b and 0 < len(a) < 64
     assert MX64_P1.rad_per_tick < AX12.rad_per_tick
+
+
+@pytest.mark.parametrize("profile", [MX64_P2])
+def test_p2_sync_read_and_reboot(profile: ServoProfile, sim: ThreadedSimServoBus,
+                                 sdk_port: sdk.PortHandler) -> None:
+    ph = handler(profile)
+    group = sdk.GroupSyncRead(sdk_port, ph, 132, 4)
+    assert group.addParam(1) and group.addParam(2)
+    assert group.txRxPacket() == sdk.COMM_SUCCESS
+    assert [group.getData(i, 132, 4) for i in (1, 2)] == [2048, 2048]
+    assert ph.write1ByteTxRx(sdk_port, 1, 64, 1) == (sdk.COMM_SUCCESS, 0)
+    assert ph.reboot(sdk_port, 1) == (sdk.COMM_SUCCESS, 0)
+    assert not sim.bus.servo(1).torque_enabled
