@@ -158,6 +158,14 @@ class SimServo:
         reg = self.profile.reg(name)
         self.table[reg.address:reg.end] = _to_raw(value, reg)
 
+    def peek(self, name: str) -> int:
+        """A register's value, without integrating motion (inspection by tests and tools)."""
+        return self._get(name)
+
+    def poke(self, name: str, value: int) -> None:
+        """Set a register directly, bypassing the firmware's checks (set-up, tests)."""
+        self._put(name, value)
+
     @property
     def dxl_id(self) -> int:
         """Current ID (it can be rewritten over the bus)."""
@@ -326,9 +334,8 @@ class SimServoBus:
         self.profile = profile
         self.servos = [SimServo(profile, i, clock_ns) for i in ids]
         if baud_bps is not None:
-            value = profile.baud_register(baud_bps).to_bytes(1, "little")
             for s in self.servos:
-                s.table[profile.reg("baud_rate").address] = value[0]
+                s.poke("baud_rate", profile.baud_register(baud_bps))
         self.link = Path(link) if link is not None else None
         self.faults = faults if faults is not None else Faults()
         self.wire_timing = wire_timing
@@ -366,7 +373,7 @@ class SimServoBus:
         self._loop = asyncio.get_running_loop()
         self._plug()
         _log().info("sim servo bus up", path=self.path, profile=self.profile.key,
-                  ids=[s.dxl_id for s in self.servos])
+                    ids=[s.dxl_id for s in self.servos])
 
     def _plug(self) -> None:
         assert self._loop is not None

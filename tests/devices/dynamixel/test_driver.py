@@ -61,7 +61,7 @@ async def test_start_stream_readback_shutdown(
         assert servo.status_return_level == 1
         assert servo.return_delay_s == 0.0
         lo, hi = cal.limit_ticks
-        assert (servo._get(p.min_limit.name), servo._get(p.max_limit.name)) == (lo, hi)
+        assert (servo.peek(p.min_limit.name), servo.peek(p.max_limit.name)) == (lo, hi)
 
     replies_before = sim.stats().replies
     health_before = bus.status().health_reads

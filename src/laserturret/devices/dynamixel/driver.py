@@ -312,7 +312,7 @@ class DynamixelServoBus:
     def _set_state(self, state: BusState) -> None:
         if state is not self._state:
             _log().info("servo bus state", old=self._state.value, new=state.value,
-                      port=self.port_name)
+                        port=self.port_name)
             self._state = state
 
     # --- worker thread -------------------------------------------------------------
@@ -396,7 +396,7 @@ class DynamixelServoBus:
         now = (self._clamped, self._late, self._superseded)
         if now != self._logged:
             _log().warning("servo command anomalies", clamped=self._clamped, late=self._late,
-                         superseded=self._superseded, sent=self._sent)
+                           superseded=self._superseded, sent=self._sent)
             self._logged = now
 
     def _lost(self, err: BaseException) -> None:
@@ -523,7 +523,7 @@ class DynamixelServoBus:
             firmware = self._read(cal, p.reg("firmware_version"))
             self._configure(cal)
             _log().info("servo configured", joint=cal.name, id=cal.dxl_id, model=model,
-                      firmware=firmware, limits_ticks=cal.limit_ticks)
+                        firmware=firmware, limits_ticks=cal.limit_ticks)
         group = sdk.GroupSyncWrite(self._port, self._ph, p.goal_position.address,
                                    p.goal_position.size)
         for cal in self.joints:
