@@ -43,9 +43,28 @@ def sim(profile: ServoProfile, tmp_path: Path) -> Iterator[ThreadedSimServoBus]:
     assert not (tmp_path / "ttyDXL").exists()
 
 
+# Extra reply window on top of the SDK's 34 ms, which assumes hardware: here the simulator
+# shares this process (and maybe a loaded machine), so a reply can be late without being
+# lost. Tests that expect a timeout only get slower.
+EXTRA_REPLY_WINDOW_MS = 300.0
+
+
+class PatientPort(sdk.PortHandler):  # type: ignore[misc]
+    """The SDK's PortHandler with a longer reply window, polling without spinning."""
+
+    def setPacketTimeout(self, packet_length: int) -> None:
+        super().setPacketTimeout(packet_length)
+        self.packet_timeout += EXTRA_REPLY_WINDOW_MS
+
+    def setupPort(self, cflag_baud: int) -> bool:
+        ok: bool = super().setupPort(cflag_baud)
+        self.ser.timeout = 0.001  # sleep in select() between polls, as the driver does
+        return ok
+
+
 @pytest.fixture
 def sdk_port(sim: ThreadedSimServoBus) -> Iterator[sdk.PortHandler]:
-    port = sdk.PortHandler(sim.bus.path)
+    port = PatientPort(sim.bus.path)
     assert port.openPort()
     yield port
     port.closePort()
@@ -235,10 +254,10 @@ def test_junk_and_corruption_are_counted(profile: ServoProfile,
 def test_fault_hooks(profile: ServoProfile, sim: ThreadedSimServoBus,
                      sdk_port: sdk.PortHandler) -> None:
     ph = handler(profile)
-    sim.bus.faults.reply_delay_s = 0.2  # beyond the SDK's 34 ms timeout
+    sim.bus.faults.reply_delay_s = 0.6  # beyond the reply window (34 ms + the extra)
     assert ph.ping(sdk_port, 1)[1] == sdk.COMM_RX_TIMEOUT
     sim.bus.faults.reply_delay_s = 0.0
-    time.sleep(0.25)
+    time.sleep(0.4)  # let the late reply arrive; the next transmit clears it
     sim.bus.faults.corrupt_tx = 1.0
     assert ph.ping(sdk_port, 1)[1] != sdk.COMM_SUCCESS
     sim.bus.faults.corrupt_tx = 0.0
@@ -261,7 +280,7 @@ def test_unplug_and_replug(profile: ServoProfile, sim: ThreadedSimServoBus,
     sim.call(sim.bus.replug)
     assert os.path.exists(link)
     # A fresh PortHandler: the old one is stuck "busy" after the exception.
-    fresh = sdk.PortHandler(link)
+    fresh = PatientPort(link)
     assert fresh.openPort()
     assert ph.ping(fresh, 1)[0] == profile.model_number
     fresh.closePort()

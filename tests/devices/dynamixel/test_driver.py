@@ -215,3 +215,26 @@ def test_soft_limit_outside_mechanical_range_is_refused() -> None:
 def test_same_ids_refused() -> None:
     with pytest.raises(ValueError, match="must differ"):
         ServosConfig(tilt=JointConfig(id=1, min_deg=0.0, max_deg=88.0))
+
+
+async def test_bus_faults_during_streaming_are_counted_not_fatal(tmp_path: Path) -> None:
+    async with SimServoBus(MX64_P2, link=tmp_path / "tty") as sim:
+        bus = DynamixelServoBus(config("mx64-p2"), port=sim.path)
+        await bus.start()
+        try:
+            sim.faults.corrupt_tx = 1.0   # every health reply garbled
+            sim.faults.corrupt_rx = 0.02  # and some command bytes
+            for k in range(40):
+                bus.command(0.002 * k, 0.4, time.monotonic_ns())
+                await wait_for(lambda k=k: bus.status().sent == k + 1, poll_s=0.0005)
+            await wait_for(lambda: bus.status().health_failures >= 2)
+            st = bus.status()
+            assert st.state is BusState.STREAMING and st.sent == 40
+            stats = sim.stats()
+            assert stats.bad_checksum + stats.truncated > 0  # damaged SyncWrites refused
+            assert 0 < stats.sync_writes < 40
+            sim.faults.corrupt_tx = sim.faults.corrupt_rx = 0.0
+            assert bus.command(0.5, 0.4, time.monotonic_ns()).accepted
+            await wait_for(lambda: sim.servo(1).goal_ticks == bus.pan.to_ticks(0.5))
+        finally:
+            await bus.close()

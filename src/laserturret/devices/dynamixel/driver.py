@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import asyncio
 import concurrent.futures
+import functools
 import math
 import queue
 import termios
@@ -71,9 +72,12 @@ PARK_TIMEOUT_S = 1.5
 PARK_POLL_S = 0.05
 # Park counts as reached within this many ticks (above the AX compliance margin).
 PARK_TOLERANCE_TICKS = 4
-# After a write whose status packet we do not want (level unknown), wait for a possible
-# reply (max return delay 508 us + 12 bytes at 57600 bit/s ~ 2.1 ms) and discard it.
+# After a best-effort write on the failure path, wait for a possible reply (max return
+# delay 508 us + 12 bytes at 57600 bit/s ~ 2.1 ms) and discard it.
 DRAIN_S = 0.005
+# Start-up transactions are retried this often when no valid reply came (bus noise, a
+# busy simulator); a dead servo then costs 3 x 34 ms.
+STARTUP_ATTEMPTS = 3
 # A command sent more than one 50 Hz tick after its stamp is late.
 LATE_NS = 20_000_000
 # Reopen backoff when the adapter vanished: first retry soon, then at most every 2 s.
@@ -354,10 +358,12 @@ class DynamixelServoBus:
             if now >= self._next_summary_ns:
                 self._next_summary_ns = now + int(SUMMARY_PERIOD_S * 1e9)
                 self._summary()
-        except _PORT_ERRORS as err:
+        except (*_PORT_ERRORS, DeviceIOError) as err:
             self._lost(err)
-        except DeviceIOError as err:
-            self._lost(err)
+        except (IndexError, ValueError) as err:
+            # A malformed reply the SDK tripped over: count it, keep streaming.
+            self._health_failures += 1
+            self._last_error = f"malformed reply: {type(err).__name__}: {err}"
 
     def _flush_command(self) -> None:
         with self._slot_lock:
@@ -459,15 +465,26 @@ class DynamixelServoBus:
                      else self._ph.getRxPacketError(error))
         return DeviceInitError(f"{cal.name} servo id {cal.dxl_id}: {what}: {came_back}")
 
+    def _retry(self, call: Callable[[], tuple[Any, ...]]) -> tuple[Any, ...]:
+        """Call an SDK transaction, again if no (valid) reply came; return the last try."""
+        out = call()
+        for _ in range(STARTUP_ATTEMPTS - 1):
+            if out[-2] not in (sdk.COMM_RX_TIMEOUT, sdk.COMM_RX_CORRUPT):
+                break
+            out = call()
+        return out
+
     def _read(self, cal: JointCalibration, reg: Register) -> int:
-        data, result, error = self._ph.readTxRx(self._port, cal.dxl_id, reg.address, reg.size)
+        data, result, error = self._retry(
+            lambda: self._ph.readTxRx(self._port, cal.dxl_id, reg.address, reg.size))
         if result != sdk.COMM_SUCCESS or error or len(data) != reg.size:
             raise self._fail(cal, f"read register {reg.address} ({reg.name})", result, error)
         return int.from_bytes(bytes(data), "little", signed=reg.signed)
 
     def _write_verified(self, cal: JointCalibration, reg: Register, value: int) -> None:
         raw = list(value.to_bytes(reg.size, "little", signed=reg.signed))
-        result, error = self._ph.writeTxRx(self._port, cal.dxl_id, reg.address, reg.size, raw)
+        result, error = self._retry(
+            lambda: self._ph.writeTxRx(self._port, cal.dxl_id, reg.address, reg.size, raw))
         if result != sdk.COMM_SUCCESS or error:
             raise self._fail(cal, f"write register {reg.address} ({reg.name}) = {value}",
                              result, error)
@@ -476,8 +493,22 @@ class DynamixelServoBus:
             raise DeviceInitError(f"{cal.name} servo id {cal.dxl_id}: register {reg.address} "
                                   f"({reg.name}): wrote {value}, read back {back}")
 
+    def _write_maybe_answered(self, cal: JointCalibration, reg: Register, value: int) -> None:
+        """Write when the servo may or may not answer (its reply level is unknown).
+
+        The SDK waits for the status: a servo at level 2 answers and the reply is
+        consumed here, so it cannot be mistaken later for the answer to a READ; one at a
+        lower level stays silent and the wait times out, which is not an error. The
+        caller verifies the value with a read.
+        """
+        raw = list(value.to_bytes(reg.size, "little"))
+        result, error = self._ph.writeTxRx(self._port, cal.dxl_id, reg.address, reg.size, raw)
+        if result not in (sdk.COMM_SUCCESS, sdk.COMM_RX_TIMEOUT) or error:
+            raise self._fail(cal, f"write register {reg.address} ({reg.name}) = {value}",
+                             result, error)
+
     def _write_unanswered(self, cal: JointCalibration, reg: Register, value: int) -> None:
-        """Write whatever the reply level; wait for and discard a possible status."""
+        """Write without waiting; a possible status is discarded (best effort only)."""
         raw = list(value.to_bytes(reg.size, "little"))
         self._ph.writeTxOnly(self._port, cal.dxl_id, reg.address, reg.size, raw)
         time.sleep(DRAIN_S)
@@ -492,6 +523,12 @@ class DynamixelServoBus:
         self._open()
         try:
             self._configure_all()
+        except (IndexError, ValueError) as err:
+            # The SDK indexes into replies it did not length-check (a stale or short
+            # status packet): a bus fault, not a bug here.
+            self._torque_off_best_effort()
+            raise DeviceInitError(f"servo bus on {self.port_name}: malformed reply during "
+                                  f"start-up ({type(err).__name__}: {err})") from err
         except BaseException:
             self._torque_off_best_effort()
             raise
@@ -509,8 +546,9 @@ class DynamixelServoBus:
         srl = p.reg("status_return_level")
         for cal in self.joints:
             # Whatever level a previous run left, answer everything during start-up.
-            self._write_unanswered(cal, srl, 2)
-            model, result, error = self._ph.ping(self._port, cal.dxl_id)
+            self._write_maybe_answered(cal, srl, 2)
+            ping = functools.partial(self._ph.ping, self._port, cal.dxl_id)
+            model, result, error = self._retry(ping)
             if result != sdk.COMM_SUCCESS:
                 raise self._fail(cal, "PING", result, error)
             model = self._read(cal, p.reg("model_number"))
@@ -531,7 +569,7 @@ class DynamixelServoBus:
             group.addParam(cal.dxl_id, list(here.to_bytes(p.goal_position.size, "little")))
         for cal in self.joints:
             # Last: no replies from now on except to reads.
-            self._write_unanswered(cal, srl, STREAMING_STATUS_RETURN_LEVEL)
+            self._write_maybe_answered(cal, srl, STREAMING_STATUS_RETURN_LEVEL)
             back = self._read(cal, srl)
             if back != STREAMING_STATUS_RETURN_LEVEL:
                 raise DeviceInitError(f"{cal.name} servo id {cal.dxl_id}: register "
