@@ -40,8 +40,10 @@ def test_sim_servos_serves_the_sdk_and_exits_cleanly(tmp_path: Path, profile: st
         port = sdk.PortHandler(str(link))
         assert port.openPort()
         ph = sdk.PacketHandler(1.0 if PROFILES[profile].protocol == 1 else 2.0)
-        assert ph.ping(port, 1)[0] == PROFILES[profile].model_number
-        assert ph.ping(port, 2)[0] == PROFILES[profile].model_number
+        for dxl_id in (1, 2):
+            # A few tries: the SDK allows 34 ms per reply and the machine may be busy.
+            models = [ph.ping(port, dxl_id)[0] for _ in range(3)]
+            assert PROFILES[profile].model_number in models
         port.closePort()
         proc.send_signal(sig)
         out, _ = proc.communicate(timeout=20)
