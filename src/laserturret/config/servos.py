@@ -49,7 +49,8 @@ class ServosConfig(Section):
 
     backend: Literal["sim", "dynamixel"] = "sim"
     port: str = Field("/dev/ttyUSB0", description="serial adapter (ignored by the sim)")
-    profile: Literal["ax12", "mx64-p1", "mx64-p2"] = "mx64-p2"
+    profile: Literal["ax12", "mx64-p1", "mx64-p2", "mx64-p2-p1"] = Field(
+        "mx64-p2", description="mx64-p2-p1: 2.0 firmware speaking Protocol 1.0")
     baud: int = Field(0, ge=0, le=4_500_000, description="bit/s; 0 = the profile's default")
     pan: JointConfig = JointConfig()
     tilt: JointConfig = Field(default_factory=_default_tilt)

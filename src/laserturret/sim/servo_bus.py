@@ -226,8 +226,9 @@ class SimServo:
                 continue
             if not reg.writable:
                 return P1Error.RANGE if p1 else P2Error.ACCESS
-            if not p1 and reg.eeprom and self.torque_enabled:
-                return P2Error.ACCESS
+            if self.profile.table == 2 and reg.eeprom and self.torque_enabled:
+                # P1 framing has no Access bit; Range is our guess [inferred].
+                return P1Error.RANGE if p1 else P2Error.ACCESS
             if reg.address >= address and reg.end <= end:
                 raw = data[reg.address - address:reg.end - address]
                 value = int.from_bytes(raw, "little", signed=reg.signed)
@@ -285,7 +286,7 @@ class SimServo:
         deadband = self._deadband_ticks()
         if abs(error) <= deadband:
             self._put("moving", 0)
-            self._put("present_speed" if self.profile.protocol == 1 else "present_velocity", 0)
+            self._put("present_speed" if self.profile.table == 1 else "present_velocity", 0)
             self._put(self.profile.present_load.name, 0)
             return
         # The joint comes to rest at the edge of the deadband, not on the goal.
@@ -293,7 +294,7 @@ class SimServo:
         self._pos += step if error > 0 else -step
         self._put("present_position", round(self._pos))
         self._put("moving", 1)
-        if self.profile.protocol == 1:
+        if self.profile.table == 1:
             self._put("present_load", SIM_MOVING_LOAD | (0 if error > 0 else 0x400))
         else:
             self._put("present_current", SIM_MOVING_LOAD if error > 0 else -SIM_MOVING_LOAD)

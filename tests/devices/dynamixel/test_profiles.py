@@ -55,3 +55,12 @@ def test_baud_register_inverts_baud_bps() -> None:
     assert MX64_P2.baud_register(57600) == 1 and MX64_P2.baud_register(1_000_000) == 3
     with pytest.raises(ConfigError, match="AX-12A cannot run at 3000000"):
         AX12.baud_register(3_000_000)
+
+
+def test_two_point_zero_firmware_on_protocol_one() -> None:
+    p = get_profile("mx64-p2-p1")
+    assert (p.protocol, p.table, p.model_number) == (1, 2, 311)
+    assert p.goal_position == MX64_P2.goal_position
+    assert p.reg("protocol_type").default == 1
+    # Every register of the 2.0 table stays addressable with P1's one-byte addresses.
+    assert max(r.address for r in p.registers) < 256

@@ -163,7 +163,7 @@ def _decode_health(profile: ServoProfile, cal: JointCalibration, data: bytes,
         return int.from_bytes(raw, "little", signed=reg.signed)
 
     load_raw = field(profile.present_load)
-    if profile.protocol == 1:
+    if profile.table == 1:
         magnitude = (load_raw & 0x3FF) / 1023.0
         load = -magnitude if load_raw & 0x400 else magnitude
     else:

@@ -6,7 +6,12 @@ Three models (reference sections 7.2 and 8.2):
 * ``mx64-p1``: MX-64 with the 1.0 firmware, Protocol 1.0, model number 310, 4096 ticks
   over 360 deg, the AX layout up to address 49 (PID gains where AX has compliance);
 * ``mx64-p2``: MX-64 with the 2.0 firmware, Protocol 2.0, model number 311, goal position
-  at 116 (4 bytes), Operating Mode at 11.
+  at 116 (4 bytes), Operating Mode at 11;
+* ``mx64-p2-p1``: the same servo set to speak Protocol 1.0 framing (Protocol Type 1) with
+  the 2.0 table, model number 311.
+
+``protocol`` is the framing, ``table`` the control-table generation (1: AX / MX 1.0
+layout, 2: the 2.0 firmware's).
 
 The simulator builds its control table from :attr:`ServoProfile.registers`; the driver
 uses the role fields (``goal_position``, ``speed_limit``...) so one driver serves all.
@@ -16,7 +21,7 @@ Positions are servo ticks: tick 0 is one end of the range, ``center_tick`` its m
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from laserturret.errors import ConfigError
 
@@ -65,6 +70,7 @@ class ServoProfile:
     title: str
     model_number: int
     protocol: int
+    table: int
     firmware_version: int
     ticks: int
     range_rad: float
@@ -110,28 +116,28 @@ class ServoProfile:
 
     @property
     def speed_limit(self) -> Register:
-        """Joint speed cap: Moving Speed (P1) or Profile Velocity (P2); 0 = none."""
-        return self.reg("profile_velocity" if self.protocol == 2 else "moving_speed")
+        """Joint speed cap: Moving Speed (1.0 table) or Profile Velocity (2.0); 0 = none."""
+        return self.reg("profile_velocity" if self.table == 2 else "moving_speed")
 
     @property
     def min_limit(self) -> Register:
-        """Lower joint limit (ticks): CW Angle Limit (P1) or Min Position Limit (P2)."""
-        return self.reg("min_position_limit" if self.protocol == 2 else "cw_angle_limit")
+        """Lower joint limit (ticks): CW Angle Limit (1.0) or Min Position Limit (2.0)."""
+        return self.reg("min_position_limit" if self.table == 2 else "cw_angle_limit")
 
     @property
     def max_limit(self) -> Register:
-        """Upper joint limit (ticks): CCW Angle Limit (P1) or Max Position Limit (P2)."""
-        return self.reg("max_position_limit" if self.protocol == 2 else "ccw_angle_limit")
+        """Upper joint limit (ticks): CCW Angle Limit (1.0) or Max Position Limit (2.0)."""
+        return self.reg("max_position_limit" if self.table == 2 else "ccw_angle_limit")
 
     @property
     def present_load(self) -> Register:
-        """Present Load (P1, 0.1 % with bit 10 = CW) or Present Current (P2, signed)."""
-        return self.reg("present_current" if self.protocol == 2 else "present_load")
+        """Present Load (1.0: 0.1 %, bit 10 = CW) or Present Current (2.0, signed)."""
+        return self.reg("present_current" if self.table == 2 else "present_load")
 
     @property
     def present_voltage(self) -> Register:
         """Supply voltage, 0.1 V units."""
-        return self.reg("present_input_voltage" if self.protocol == 2 else "present_voltage")
+        return self.reg("present_input_voltage" if self.table == 2 else "present_voltage")
 
     @property
     def health_block(self) -> tuple[int, int]:
@@ -143,7 +149,7 @@ class ServoProfile:
 
     def baud_bps(self, register_value: int) -> int:
         """Bit rate selected by a Baud Rate register value."""
-        if self.protocol == 2:
+        if self.table == 2:
             table = {0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000,
                      5: 3_000_000, 6: 4_000_000, 7: 4_500_000}
             return table.get(register_value, 57600)
@@ -157,8 +163,8 @@ class ServoProfile:
         Raises:
             ConfigError: the model cannot run at that rate.
         """
-        limit = {"ax12": 1_000_000}.get(self.key, 4_500_000 if self.protocol == 2 else 3_000_000)
-        candidates = [v for v in (range(8) if self.protocol == 2 else range(255))
+        limit = {"ax12": 1_000_000}.get(self.key, 4_500_000 if self.table == 2 else 3_000_000)
+        candidates = [v for v in (range(8) if self.table == 2 else range(255))
                       if self.baud_bps(v) <= limit]
         best = min(candidates, key=lambda v: abs(self.baud_bps(v) - bps))
         if abs(self.baud_bps(best) - bps) > 0.03 * bps:
@@ -299,7 +305,7 @@ _MX64_P2_REGISTERS = (
 )
 
 AX12 = ServoProfile(
-    key="ax12", title="AX-12A", model_number=12, protocol=1, firmware_version=24,
+    key="ax12", title="AX-12A", model_number=12, protocol=1, table=1, firmware_version=24,
     ticks=1024, range_rad=math.radians(300.0), center_tick=512, default_baud=1_000_000,
     no_load_speed_rad_s=59.0 * RPM_TO_RAD_S, speed_unit_rad_s=0.111 * RPM_TO_RAD_S,
     registers=_AX12_REGISTERS,
@@ -308,22 +314,31 @@ AX12 = ServoProfile(
     has_bulk_read=False,
 )
 MX64_P1 = ServoProfile(
-    key="mx64-p1", title="MX-64 (1.0 firmware)", model_number=310, protocol=1,
+    key="mx64-p1", title="MX-64 (1.0 firmware)", model_number=310, protocol=1, table=1,
     firmware_version=36, ticks=4096, range_rad=2.0 * math.pi, center_tick=2048,
     default_baud=57600, no_load_speed_rad_s=63.0 * RPM_TO_RAD_S,
     speed_unit_rad_s=0.114 * RPM_TO_RAD_S, registers=_MX64_P1_REGISTERS,
     gains=("p_gain", "i_gain", "d_gain"), has_bulk_read=True,
 )
 MX64_P2 = ServoProfile(
-    key="mx64-p2", title="MX-64 (2.0 firmware)", model_number=311, protocol=2,
+    key="mx64-p2", title="MX-64 (2.0 firmware)", model_number=311, protocol=2, table=2,
     firmware_version=41, ticks=4096, range_rad=2.0 * math.pi, center_tick=2048,
     default_baud=57600, no_load_speed_rad_s=63.0 * RPM_TO_RAD_S,
     speed_unit_rad_s=0.229 * RPM_TO_RAD_S, registers=_MX64_P2_REGISTERS,
     gains=("position_p_gain", "position_i_gain", "position_d_gain"), has_bulk_read=True,
 )
 
-PROFILES: dict[str, ServoProfile] = {p.key: p for p in (AX12, MX64_P1, MX64_P2)}
-BY_MODEL: dict[int, ServoProfile] = {p.model_number: p for p in PROFILES.values()}
+# The 2.0 firmware with Protocol Type (13) = 1: Protocol 1.0 framing over the 2.0 table
+# (reference 8.2 pitfall); for a bus shared with AX-12s, which speak only 1.0.
+MX64_P2_ON_P1 = replace(
+    MX64_P2, key="mx64-p2-p1", title="MX-64 (2.0 firmware, Protocol 1.0 framing)", protocol=1,
+    registers=tuple(replace(r, default=1) if r.name == "protocol_type" else r
+                    for r in _MX64_P2_REGISTERS),
+)
+
+PROFILES: dict[str, ServoProfile] = {
+    p.key: p for p in (AX12, MX64_P1, MX64_P2, MX64_P2_ON_P1)}
+BY_MODEL: dict[int, ServoProfile] = {p.model_number: p for p in (AX12, MX64_P1, MX64_P2)}
 
 
 def get_profile(key: str) -> ServoProfile:
