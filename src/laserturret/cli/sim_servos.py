@@ -23,7 +23,6 @@ from laserturret.sim.servo_bus import SimServoBus
 DEFAULT_LINK = "/tmp/laserturret-servos"
 
 
-
 def _log() -> FilteringBoundLogger:
     # Looked up at each use: get_logger() binds to the logging configuration of the
     # moment, and modules are imported before the CLI configures logging.

@@ -67,6 +67,7 @@ def _log() -> FilteringBoundLogger:
     # moment, and modules are imported before the CLI configures logging.
     return get_logger("sim.servo_bus")
 
+
 # A partial packet left this long without more bytes is dropped as truncated; a real
 # servo resets its receiver the same way. 20 ms is far above the SDK's byte spacing.
 RX_GAP_S = 0.020

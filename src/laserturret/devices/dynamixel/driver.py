@@ -59,6 +59,8 @@ def _log() -> FilteringBoundLogger:
     # Looked up at each use: get_logger() binds to the logging configuration of the
     # moment, and modules are imported before the CLI configures logging.
     return get_logger("devices.dynamixel")
+
+
 T = TypeVar("T")
 
 # Start-up pings, reads and ~20 verified writes per servo, each at most the SDK's 34 ms
@@ -390,8 +392,9 @@ class DynamixelServoBus:
         self._health_reads += 1
         if result != sdk.COMM_SUCCESS or len(data) != length:
             self._health_failures += 1
-            self._last_error = (f"{cal.name} servo {cal.dxl_id}: health read: "
-                                f"{self._ph.getTxRxResult(result)}")
+            why = (self._ph.getTxRxResult(result) if result != sdk.COMM_SUCCESS
+                   else f"reply of {len(data)} bytes, expected {length}")
+            self._last_error = f"{cal.name} servo {cal.dxl_id}: health read: {why}"
             return
         if error:
             self._last_error = (f"{cal.name} servo {cal.dxl_id}: status error "
