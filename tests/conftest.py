@@ -1,7 +1,8 @@
-"""Suite-wide fixtures: every test must leave no thread behind."""
+"""Suite-wide fixtures: every test must leave no thread and no file descriptor behind."""
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from collections.abc import Iterator
@@ -10,18 +11,24 @@ import pytest
 
 #: Worker threads get this long to finish after a test before they count as leaked
 #: (an executor shutting down, a pty reader noticing its fd closed).
-THREAD_GRACE_S = 2.0
+LEAK_GRACE_S = 2.0
+
+
+def _open_fds() -> set[str]:
+    return set(os.listdir("/proc/self/fd"))
 
 
 @pytest.fixture(autouse=True)
-def no_leaked_threads() -> Iterator[None]:
-    """Fail a test that leaves a thread running that it started."""
-    before = set(threading.enumerate())
+def no_leaks() -> Iterator[None]:
+    """Fail a test that leaves a thread it started running, or a pty/port/file open."""
+    threads, fds = set(threading.enumerate()), _open_fds()
     yield
-    deadline = time.monotonic() + THREAD_GRACE_S
+    deadline = time.monotonic() + LEAK_GRACE_S
     while True:
-        leaked = [t for t in threading.enumerate() if t not in before and t.is_alive()]
-        if not leaked or time.monotonic() > deadline:
+        threads_left = [t for t in threading.enumerate() if t not in threads and t.is_alive()]
+        fds_left = {f for f in _open_fds() - fds if os.path.exists(f"/proc/self/fd/{f}")}
+        if not (threads_left or fds_left) or time.monotonic() > deadline:
             break
         time.sleep(0.01)
-    assert not leaked, f"threads left running: {[t.name for t in leaked]}"
+    assert not threads_left, f"threads left running: {[t.name for t in threads_left]}"
+    assert not fds_left, f"files left open: {[os.readlink(f'/proc/self/fd/{f}') for f in fds_left]}"

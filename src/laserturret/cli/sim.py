@@ -1,14 +1,15 @@
-"""``laserturret sim ...``: run a simulated device on its own, on a pseudo-terminal."""
+"""``laserturret sim ...``: run a device simulator on its own, speaking its real protocol."""
 
 from __future__ import annotations
 
 import argparse
 
-from laserturret.cli import sim_kobuki
+from laserturret.cli import sim_kobuki, sim_servos
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """Add the ``sim`` command group; each simulator module adds its subcommand."""
-    group = sub.add_parser("sim", help="run a simulated device for other programs to use")
-    sims = group.add_subparsers(dest="sim_command", metavar="DEVICE", required=True)
-    sim_kobuki.register_sim(sims)
+    """Add the ``sim`` command group; each device module adds its subcommand."""
+    group = sub.add_parser("sim", help="run a simulated device that speaks its real protocol")
+    cmds = group.add_subparsers(dest="sim_command", metavar="DEVICE", required=True)
+    sim_servos.register_sim(cmds)
+    sim_kobuki.register_sim(cmds)
