@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from laserturret.cli import EXIT_NO_ANSWER, EXIT_OK, EXIT_USAGE
+from laserturret.cli.relloc_demo import register_demo
 from laserturret.config import load_settings
 from laserturret.relloc.participant import ParticipantParams, simulate_run
 from laserturret.relloc.solver import RellocResult, solve_relloc
@@ -33,7 +34,7 @@ class _InputError(Exception):
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add the ``relloc`` command group."""
-    group = sub.add_parser("relloc", help="relative localization: solve or simulate pairs")
+    group = sub.add_parser("relloc", help="relative localization: solve, simulate, demo")
     cmds = group.add_subparsers(dest="relloc_command", metavar="COMMAND", required=True)
     solve = cmds.add_parser("solve", help="estimate the turret pose in the human frame from a CSV")
     solve.add_argument("pairs", metavar="PAIRS.csv", help="CSV with " + ",".join(COLUMNS))
@@ -50,6 +51,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     sim.add_argument("--glances", type=float, default=0.0, metavar="F",
                      help="fraction of the time spent glancing away (default 0)")
     sim.set_defaults(func=_simulate)
+    register_demo(cmds)
 
 
 def read_pairs(path: str) -> tuple[np.ndarray[Any, np.dtype[np.float64]], int]:

@@ -27,6 +27,8 @@ from numpy.typing import NDArray
 from laserturret.config.relloc import RellocConfig
 
 FloatArray = NDArray[np.float64]
+#: A 3-vector as a sequence or an array (both index to floats).
+Vec3Like = Sequence[float] | FloatArray
 
 NS_PER_S = 1_000_000_000
 
@@ -144,7 +146,7 @@ class PairingBuffer:
         """Dots and rays dropped because a buffer was full (since the last clear)."""
         return self._dots.overwritten + self._rays.overwritten
 
-    def push_dot(self, stamp_ns: int, p_base: Sequence[float]) -> bool:
+    def push_dot(self, stamp_ns: int, p_base: Vec3Like) -> bool:
         """Buffer a commanded dot (``base_frame``, metres) stamped at the bus write.
 
         Returns False (and counts it) for a non-finite dot or a stamp older than the
@@ -161,7 +163,7 @@ class PairingBuffer:
         return True
 
     def push_ray(
-        self, stamp_ns: int, origin: Sequence[float] | None, direction: Sequence[float] | None
+        self, stamp_ns: int, origin: Vec3Like | None, direction: Vec3Like | None
     ) -> bool:
         """Buffer a pointing ray (``human_footprint``) stamped at IMU arrival.
 

@@ -1,0 +1,23 @@
+"""``laserturret relloc demo``: the whole chain on the simulated devices, in real time."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from laserturret.cli import main
+
+
+def test_demo_localizes_the_simulated_person(capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["--log-level", "warning", "relloc", "demo", "--seed", "2", "--json"])
+    report = json.loads(capsys.readouterr().out)
+    assert code == 0
+    assert report["accepted"] is True
+    # Every dot went to the bus as one SyncWrite; the bracelet streamed at 50 Hz.
+    assert report["dots_commanded"] + report["tick_overruns"] == 250
+    assert report["servo_syncwrites"] >= report["dots_commanded"]
+    assert report["rays"] >= 240
+    assert report["user_error_m"] < 0.3
+    assert 0.1 < report["lag_s"] < 0.4  # the person trails the dot by 0.25 s
+    assert report["marked_user_base_m"] is not None
