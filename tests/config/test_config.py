@@ -84,3 +84,16 @@ def test_tilt_limits_must_be_ordered(tmp_path: Path) -> None:
     f.write_text("[turret]\ntilt_min_deg = 50.0\ntilt_max_deg = 40.0\n")
     with pytest.raises(ConfigError, match="tilt_min_deg must be below tilt_max_deg"):
         load_settings(f)
+
+
+def test_nested_table_override_from_environment(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("LASERTURRET_SERVOS__PAN__ZERO_OFFSET_DEG", "2.5")
+    s = load_settings()
+    assert s.servos.pan.zero_offset_deg == 2.5
+    assert s.servos.tilt == Settings().servos.tilt
+
+
+def test_settings_are_frozen() -> None:
+    s = Settings()
+    with pytest.raises(ValueError, match="frozen"):
+        s.turret.height_m = 1.0  # type: ignore[misc]
