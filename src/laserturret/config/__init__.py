@@ -13,9 +13,9 @@ import os
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
-from pydantic import ValidationError
+from pydantic import Field, ValidationError
 from pydantic_settings import (
     BaseSettings,
     PydanticBaseSettingsSource,
@@ -60,9 +60,12 @@ __all__ = [
 
 
 class LoopConfig(Section):
-    """The runtime tick."""
+    """The runtime tick and the event loop that runs it."""
 
-    rate_hz: float = 50.0
+    rate_hz: float = Field(50.0, gt=0.0, le=1000.0, description="tick rate")
+    event_loop: Literal["uvloop", "asyncio"] = Field(
+        "uvloop", description="uvloop (default) or the standard asyncio loop"
+    )
 
 
 class Settings(BaseSettings):
