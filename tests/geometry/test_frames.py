@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -18,7 +19,9 @@ from laserturret.geometry.frames import (
     quat_from_yaw,
     quat_multiply,
     quat_rotate,
+    quat_slerp,
     quat_to_matrix,
+    quat_tuple,
     rot_z,
     wrap_angle,
 )
@@ -66,6 +69,39 @@ def test_matrix_round_trip(q: np.ndarray) -> None:
 def test_conjugate_inverts(q: np.ndarray) -> None:
     u = q / np.linalg.norm(q)
     np.testing.assert_allclose(quat_multiply(u, quat_conjugate(u)), [0, 0, 0, 1], atol=1e-12)
+
+
+def _rotation_angle(a: np.ndarray, b: np.ndarray) -> float:
+    """The angle (radians) of the rotation taking ``a`` to ``b`` (unit quaternions)."""
+    return 2.0 * math.acos(min(1.0, abs(float(np.dot(a, b)))))
+
+
+@given(quats, quats, st.floats(0.0, 1.0))
+def test_slerp_moves_along_the_shorter_arc_at_constant_rate(
+    a: np.ndarray, b: np.ndarray, u: float
+) -> None:
+    qa, qb = a / np.linalg.norm(a), b / np.linalg.norm(b)
+    m = quat_slerp(a, b, u)
+    assert math.isclose(float(np.linalg.norm(m)), 1.0, abs_tol=1e-12)
+    total = _rotation_angle(qa, qb)  # at most pi: the shorter way round
+    assert _rotation_angle(qa, m) == pytest.approx(u * total, abs=1e-6)
+    assert _rotation_angle(m, qb) == pytest.approx((1.0 - u) * total, abs=1e-6)
+
+
+def test_slerp_ends_and_sign() -> None:
+    a, b = quat_from_yaw(0.2), quat_from_yaw(1.0)
+    np.testing.assert_allclose(quat_slerp(a, b, 0.0), a, atol=1e-15)
+    np.testing.assert_allclose(quat_slerp(a, b, 1.0), b, atol=1e-15)
+    np.testing.assert_allclose(quat_slerp(a, -b, 0.5), quat_from_yaw(0.6), atol=1e-12)
+    # Nearly equal ends take the linear branch and still land on the arc.
+    np.testing.assert_allclose(
+        quat_slerp(a, quat_from_yaw(0.21), 0.5), quat_from_yaw(0.205), atol=1e-9
+    )
+
+
+def test_quat_tuple_gives_plain_floats() -> None:
+    t = quat_tuple(np.array([0.0, 0.0, 0.5, 0.5]))
+    assert t == (0.0, 0.0, 0.5, 0.5) and all(type(c) is float for c in t)
 
 
 def test_batch_matches_single() -> None:

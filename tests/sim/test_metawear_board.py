@@ -10,11 +10,11 @@ import pytest
 
 from laserturret.devices.metawear import codec
 from laserturret.errors import DeviceIOError, DeviceNotFoundError
+from laserturret.geometry.frames import quat_from_yaw, quat_tuple
 from laserturret.sim.metawear_board import (
     EmulatedTransport,
     MetaMotionR,
     ScriptedMotion,
-    yaw_quat,
 )
 
 H = bytes.fromhex
@@ -230,11 +230,15 @@ async def test_realtime_clock_runs_only_while_linked() -> None:
     assert board.t_s == t
 
 
+def yaw_quat(yaw_rad: float) -> tuple[float, float, float, float]:
+    return quat_tuple(quat_from_yaw(yaw_rad))
+
+
 def test_scripted_motion_slerps_between_key_frames() -> None:
     motion = ScriptedMotion([(0.0, yaw_quat(0.0)), (2.0, yaw_quat(1.0))])
     assert motion.orientation_at(-1.0) == yaw_quat(0.0)
     assert motion.orientation_at(1.0) == pytest.approx(yaw_quat(0.5))
-    assert motion.orientation_at(5.0) == yaw_quat(1.0)
+    assert motion.orientation_at(5.0) == pytest.approx(yaw_quat(1.0))
     sweep = ScriptedMotion.yaw_sweep(0.4, 4.0, 1)
     assert sweep.orientation_at(1.0) == pytest.approx(yaw_quat(0.4))
     assert sweep.orientation_at(3.0) == pytest.approx(yaw_quat(-0.4))

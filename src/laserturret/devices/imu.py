@@ -38,8 +38,7 @@ from collections.abc import AsyncIterator
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
-Quat = tuple[float, float, float, float]
-"""A quaternion (x, y, z, w), scalar last."""
+from laserturret.geometry.frames import Quat
 
 
 class LinkState(enum.Enum):

@@ -19,7 +19,21 @@ from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
 
-IDENTITY_QUAT: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
+Quat = tuple[float, float, float, float]
+"""One quaternion as plain floats ``(x, y, z, w)``: the form device roles carry."""
+
+IDENTITY_QUAT: Quat = (0.0, 0.0, 0.0, 1.0)
+
+#: Above this cosine of the angle between two quaternions (about 3.6 degrees of
+#: rotation apart), slerp's ``sin(theta)`` is too small to divide by safely;
+#: normalised linear interpolation is then within ~1e-7 of the true arc.
+SLERP_LINEAR_DOT = 0.9995
+
+
+def quat_tuple(q: ArrayLike) -> Quat:
+    """One quaternion as a tuple of Python floats (no normalisation)."""
+    a = np.asarray(q, dtype=np.float64).reshape(4)
+    return (float(a[0]), float(a[1]), float(a[2]), float(a[3]))
 
 
 def quat_normalize(q: ArrayLike) -> FloatArray:
@@ -71,6 +85,25 @@ def quat_from_yaw(yaw_rad: float) -> FloatArray:
     """The rotation by ``yaw_rad`` about +z."""
     h = 0.5 * yaw_rad
     return np.array([0.0, 0.0, math.sin(h), math.cos(h)])
+
+
+def quat_slerp(a: ArrayLike, b: ArrayLike, u: float) -> FloatArray:
+    """The unit rotation ``u`` of the way from ``a`` (``u = 0``) to ``b`` (``u = 1``).
+
+    Spherical linear interpolation along the shorter arc (``b`` is negated when the
+    two lie in opposite hemispheres); inputs need not be unit length. One
+    quaternion each, shape ``(4,)``.
+    """
+    p = quat_normalize(a)
+    q = quat_normalize(b)
+    dot = float(p @ q)
+    if dot < 0.0:
+        q, dot = -q, -dot
+    if dot > SLERP_LINEAR_DOT:
+        return quat_normalize(p + u * (q - p))
+    theta = math.acos(dot)
+    mixed = (math.sin((1.0 - u) * theta) * p + math.sin(u * theta) * q) / math.sin(theta)
+    return quat_normalize(mixed)
 
 
 def quat_to_matrix(q: ArrayLike) -> FloatArray:

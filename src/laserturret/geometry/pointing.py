@@ -25,11 +25,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from laserturret.config.geometry import BodyConfig, PointingConfig
 from laserturret.geometry.frames import (
+    IDENTITY_QUAT,
+    Quat,
     quat_conjugate,
     quat_from_matrix,
     quat_normalize,
     quat_rotate,
     quat_to_matrix,
+    quat_tuple,
     rot_z,
 )
 from laserturret.geometry.planes import FLOOR, PARALLEL_EPS, Plane
@@ -127,7 +130,7 @@ class PointingModel:
     """IMU orientation -> pointing ray -> point on the floor or a wall."""
 
     body: BodyMeasures
-    mount_quat: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
+    mount_quat: Quat = IDENTITY_QUAT
     arm_axis: tuple[float, float, float] = (1.0, 0.0, 0.0)
     yaw_origin_rad: float = 0.0
     max_range_m: float = 7.0
@@ -149,7 +152,7 @@ class PointingModel:
         axis = axis / np.linalg.norm(axis)
         return PointingModel(
             body=BodyMeasures.from_config(body),
-            mount_quat=(float(q[0]), float(q[1]), float(q[2]), float(q[3])),
+            mount_quat=quat_tuple(q),
             arm_axis=(float(axis[0]), float(axis[1]), float(axis[2])),
             yaw_origin_rad=pointing.yaw_origin_rad,
             max_range_m=pointing.max_range_m,

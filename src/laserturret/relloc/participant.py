@@ -25,7 +25,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from laserturret.geometry.frames import Pose4, quat_from_yaw, quat_multiply
+from laserturret.geometry.frames import Pose4, Quat, quat_from_yaw, quat_multiply, quat_tuple
 from laserturret.geometry.pointing import BodyMeasures, PointingModel
 from laserturret.geometry.trajectories import infinity
 from laserturret.relloc.pairing import NS_PER_S, PairingBuffer, PairSet
@@ -175,14 +175,14 @@ class SimulatedParticipant:
             u = math.cos(mag) * u + math.sin(mag) * axis_dir
         return np.asarray(eye + dist * u, dtype=np.float64)
 
-    def orientation_at(self, t_s: float) -> tuple[float, float, float, float]:
+    def orientation_at(self, t_s: float) -> Quat:
         """The IMU orientation (x, y, z, w) at ``t_s`` seconds."""
         roll = _ROLL_AMPLITUDE_RAD * math.sin(self._roll_freq * 2.0 * math.pi * t_s)
         q_model = self._model.quat_pointing_at(self.aim_point(t_s), roll)
         q = quat_multiply(self._imu_yaw_q, q_model)
         if q[3] < 0.0:
             q = -q
-        return float(q[0]), float(q[1]), float(q[2]), float(q[3])
+        return quat_tuple(q)
 
     def orientations(self, t_s: ArrayLike) -> FloatArray:
         """``(N, 4)`` orientations at the times ``t_s``."""

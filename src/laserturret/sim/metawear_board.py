@@ -36,11 +36,20 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Final, Protocol
 
-from laserturret.devices.imu import Quat
+from numpy.typing import ArrayLike
+
 from laserturret.devices.metawear import codec
 from laserturret.devices.metawear.codec import FusionMode, Module
 from laserturret.devices.metawear.transport import DisconnectCallback, NotifyCallback
 from laserturret.errors import DeviceIOError, DeviceNotFoundError
+from laserturret.geometry.frames import (
+    IDENTITY_QUAT,
+    Quat,
+    quat_from_yaw,
+    quat_normalize,
+    quat_slerp,
+    quat_tuple,
+)
 
 FUSION_PERIOD_S: Final = 1.0 / codec.FUSION_RATE_HZ
 """The Bosch filter's fixed output period."""
@@ -100,40 +109,25 @@ class OrientationSource(Protocol):
         ...
 
 
-def _slerp(a: Quat, b: Quat, u: float) -> Quat:
-    dot = sum(p * q for p, q in zip(a, b, strict=True))
-    if dot < 0.0:  # the short way round
-        b = (-b[0], -b[1], -b[2], -b[3])
-        dot = -dot
-    if dot > 0.9995:
-        mixed = [p + u * (q - p) for p, q in zip(a, b, strict=True)]
-    else:
-        theta = math.acos(dot)
-        sa, sb = math.sin((1.0 - u) * theta), math.sin(u * theta)
-        mixed = [(sa * p + sb * q) / math.sin(theta) for p, q in zip(a, b, strict=True)]
-    n = math.sqrt(sum(c * c for c in mixed))
-    return (mixed[0] / n, mixed[1] / n, mixed[2] / n, mixed[3] / n)
-
-
-def yaw_quat(yaw_rad: float) -> Quat:
-    """Rotation about world z, (x, y, z, w)."""
-    return (0.0, 0.0, math.sin(yaw_rad / 2.0), math.cos(yaw_rad / 2.0))
-
-
 class ScriptedMotion:
     """Orientation through key frames ``(t_s, (x, y, z, w))``, slerp between, ends held."""
 
-    def __init__(self, keyframes: Sequence[tuple[float, Quat]]) -> None:
+    def __init__(self, keyframes: Sequence[tuple[float, ArrayLike]]) -> None:
+        """Key frames ``(t_s, q)`` with increasing times; ``q`` of any non-zero length.
+
+        Raises:
+            ValueError: no key frame, times not increasing, or a zero quaternion.
+        """
         if not keyframes:
             raise ValueError("ScriptedMotion needs at least one key frame")
         times = [t for t, _ in keyframes]
         if any(b <= a for a, b in itertools.pairwise(times)):
             raise ValueError("key frame times must increase")
         self._times = times
-        self._quats = [q for _, q in keyframes]
+        self._quats = [quat_normalize(q) for _, q in keyframes]
 
     @classmethod
-    def still(cls, q: Quat = (0.0, 0.0, 0.0, 1.0)) -> ScriptedMotion:
+    def still(cls, q: ArrayLike = IDENTITY_QUAT) -> ScriptedMotion:
         """One pose forever (identity by default)."""
         return cls([(0.0, q)])
 
@@ -141,23 +135,23 @@ class ScriptedMotion:
     def yaw_sweep(cls, amplitude_rad: float, period_s: float, cycles: int) -> ScriptedMotion:
         """Yaw back and forth by ``±amplitude_rad``, ``cycles`` times, from yaw 0."""
         quarter = period_s / 4.0
-        frames = [(0.0, yaw_quat(0.0))]
+        frames: list[tuple[float, ArrayLike]] = [(0.0, IDENTITY_QUAT)]
         for c in range(cycles):
             t0 = c * period_s
-            frames += [(t0 + quarter, yaw_quat(amplitude_rad)),
-                       (t0 + 3.0 * quarter, yaw_quat(-amplitude_rad)),
-                       (t0 + period_s, yaw_quat(0.0))]
+            frames += [(t0 + quarter, quat_from_yaw(amplitude_rad)),
+                       (t0 + 3.0 * quarter, quat_from_yaw(-amplitude_rad)),
+                       (t0 + period_s, IDENTITY_QUAT)]
         return cls(frames)
 
     def orientation_at(self, t_s: float) -> Quat:
         times = self._times
         if t_s <= times[0]:
-            return self._quats[0]
+            return quat_tuple(self._quats[0])
         if t_s >= times[-1]:
-            return self._quats[-1]
+            return quat_tuple(self._quats[-1])
         i = next(k for k in range(1, len(times)) if times[k] >= t_s)
         u = (t_s - times[i - 1]) / (times[i] - times[i - 1])
-        return _slerp(self._quats[i - 1], self._quats[i], u)
+        return quat_tuple(quat_slerp(self._quats[i - 1], self._quats[i], u))
 
 
 @dataclass

@@ -12,14 +12,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from laserturret.geometry.frames import Pose4
+from laserturret.geometry.frames import IDENTITY_QUAT, Pose4
 from laserturret.geometry.pointing import PointingModel
 from laserturret.geometry.trajectories import Trajectory
 from laserturret.relloc.participant import ParticipantParams, SimulatedParticipant, random_pose
 from laserturret.sim.metawear_board import MetaMotionR, ScriptedMotion
 
 #: The person stands still, arm down, until the dot starts to move.
-ARM_DOWN = ScriptedMotion.still((0.0, 0.0, 0.0, 1.0))
+ARM_DOWN = ScriptedMotion.still(IDENTITY_QUAT)
 
 
 @dataclass

@@ -26,7 +26,8 @@ from laserturret.devices.imu import (
 from laserturret.devices.metawear import codec
 from laserturret.devices.metawear.client import MetaWearImu, create_imu
 from laserturret.errors import DeviceError, DeviceInitError, DeviceIOError, DeviceNotFoundError
-from laserturret.sim.metawear_board import MMRL_MODULES, MetaMotionR, ScriptedMotion, yaw_quat
+from laserturret.geometry.frames import quat_from_yaw
+from laserturret.sim.metawear_board import MMRL_MODULES, MetaMotionR, ScriptedMotion
 
 WAIT_S = 5.0
 """Upper bound for awaiting an event; passing tests take far less."""
@@ -337,7 +338,7 @@ async def test_delayed_data_is_stamped_on_arrival() -> None:
 
 
 async def test_stream_left_running_by_a_crashed_session_is_ignored_then_cleared() -> None:
-    board = MetaMotionR(ScriptedMotion.still(yaw_quat(1.0)))
+    board = MetaMotionR(ScriptedMotion.still(quat_from_yaw(1.0)))
     board, crashed = make(board)
     await crashed.start()
     board.state.events.clear()  # an old host that never armed the disconnect event
