@@ -17,6 +17,7 @@ from laserturret.cli import EXIT_NO_ANSWER, EXIT_OK
 from laserturret.config import Settings, load_settings
 from laserturret.devices.metawear.client import create_imu
 from laserturret.devices.servo_bus import create_servo_bus
+from laserturret.geometry.frames import wrap_angle
 from laserturret.geometry.pointing import PointingModel
 from laserturret.geometry.trajectories import infinity_from_config
 from laserturret.geometry.turret import Turret, Unreachable
@@ -96,8 +97,7 @@ async def _run(settings: Settings, params: ParticipantParams, seed: int) -> dict
         "user_error_m": None if result.pose is None
         else round(user_position_error_m(scenario.true_pose, result.pose), 3),
         "yaw_error_deg": None if result.pose is None
-        else round(math.degrees(abs(math.remainder(result.pose.yaw - scenario.true_pose.yaw,
-                                                     2 * math.pi))), 2),
+        else round(math.degrees(abs(wrap_angle(result.pose.yaw - scenario.true_pose.yaw))), 2),
         "residual_deg": round(result.residual_deg, 2),
         "lag_s": round(result.lag_s, 3),
         "n_pairs": result.n_pairs,

@@ -64,7 +64,7 @@ from numpy.typing import NDArray
 
 from laserturret.config.geometry import TurretConfig
 from laserturret.errors import UnreachableError
-from laserturret.geometry.planes import FLOOR, Plane, ray_plane_parameter
+from laserturret.geometry.planes import FLOOR, Plane, intersect_ray_plane, ray_plane_parameter
 
 FloatArray = NDArray[np.float64]
 
@@ -340,10 +340,7 @@ class Turret:
     def hit(self, joints: JointAngles, plane: Plane = FLOOR) -> FloatArray | None:
         """Where the beam meets ``plane`` in front of its origin, or ``None``."""
         b = self.beam(joints)
-        s = float(ray_plane_parameter(b.origin, b.direction, plane))
-        if not s > 0.0:  # also catches NaN (parallel)
-            return None
-        return np.asarray(b.origin + s * b.direction, dtype=np.float64)
+        return intersect_ray_plane(b.origin, b.direction, plane)
 
     def hit_batch(
         self, pan_rad: FloatArray, tilt_rad: FloatArray, plane: Plane = FLOOR
