@@ -1,8 +1,8 @@
 """The fixed-rate tick: absolute deadlines, skipped (not burst) overruns, lateness stats.
 
-The tick schedules on the event loop's clock (``loop.time()``) and measures on
-``time.perf_counter_ns``: uvloop's ``loop.time()`` has millisecond resolution, fine for
-scheduling, too coarse to measure jitter with.
+The tick schedules on, and measures lateness with, the event loop's clock
+(``loop.time()``, seconds) or an injected one. Under uvloop that clock has millisecond
+resolution: fine for scheduling, so the lateness figures are only good to ~1 ms there.
 """
 
 from __future__ import annotations
