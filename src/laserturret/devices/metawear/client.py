@@ -207,6 +207,23 @@ def _led_specs(pattern: LedPattern, intensity: int) -> list[tuple[LedColor, LedP
     return table[pattern]
 
 
+def _idle_commands() -> list[bytes]:
+    """Commands that leave the board idle: fusion, sensors, subscriptions, LED, data
+    processors (this client makes none; another app may have) and events off."""
+    sensors = (Module.ACCELEROMETER, Module.GYRO, Module.MAGNETOMETER)
+    return [
+        codec.fusion_enable(False),
+        codec.fusion_output(0, codec.FUSION_OUTPUT_ALL),
+        *(codec.sensor_power(m, False) for m in sensors),
+        *(codec.sensor_interrupt(m, False) for m in sensors),
+        codec.quaternion_subscribe(False),
+        codec.switch_subscribe(False),
+        codec.led_stop(clear=True),
+        codec.processors_remove_all(),
+        codec.events_remove_all(),
+    ]
+
+
 class MetaWearImu(Imu):
     """The wrist IMU over MetaWear GATT (a real board through bleak, or the emulator).
 
@@ -475,23 +492,7 @@ class MetaWearImu(Imu):
 
     async def _clear_board(self, link: _Link) -> None:
         """Stop everything a previous connection may have left running on the board."""
-        await self._write(link, [
-            codec.fusion_enable(False),
-            codec.fusion_output(0, codec.FUSION_OUTPUT_ALL),
-            *self._stop_sensors(mag=True),
-            codec.quaternion_subscribe(False),
-            codec.switch_subscribe(False),
-            codec.led_stop(clear=True),
-            codec.processors_remove_all(),
-            codec.events_remove_all(),
-        ])
-
-    @staticmethod
-    def _stop_sensors(*, mag: bool) -> list[bytes]:
-        sensors = [Module.ACCELEROMETER, Module.GYRO] + ([Module.MAGNETOMETER] if mag else [])
-        return [codec.sensor_power(m, False) for m in sensors] + [
-            codec.sensor_interrupt(m, False) for m in sensors
-        ]
+        await self._write(link, _idle_commands())
 
     async def _discover(self, link: _Link) -> None:
         for module in _WANTED_MODULES:
@@ -560,15 +561,7 @@ class MetaWearImu(Imu):
     async def _shutdown_board(self, link: _Link) -> None:
         """Leave the board idle: fusion, sensors, subscriptions, LED, events off."""
         assert link.transport is not None
-        await self._write(link, [
-            codec.fusion_enable(False),
-            codec.fusion_output(0, codec.FUSION_OUTPUT_ALL),
-            *self._stop_sensors(mag=True),
-            codec.quaternion_subscribe(False),
-            codec.switch_subscribe(False),
-            codec.led_stop(clear=True),
-            codec.events_remove_all(),
-        ])
+        await self._write(link, _idle_commands())
         link.streaming = False
         await link.transport.stop_notify(codec.NOTIFY_CHAR)
         link.lost_reason = "closed by host"
