@@ -120,13 +120,15 @@ class _Path:
     segments: FloatArray
 
     @staticmethod
-    def build(t_s: FloatArray, p: FloatArray) -> _Path:
+    def build(t_s: FloatArray, p: FloatArray) -> _Path | None:
+        """The path through dots ``p`` ``(M, 3)`` at times ``t_s`` (repeats dropped);
+        ``None`` with fewer than two distinct times: no path to shift along."""
         order = np.argsort(t_s, kind="stable")
         t, q = t_s[order], p[order]
         keep = np.concatenate(([True], np.diff(t) > 0.0))
         t, q = t[keep], q[keep]
         if len(t) < 2:
-            return _Path(t, np.tile(q[:1], (1, 4)) * [[1, 1, 1, 0, 0, 0, 1, 1, 1, 0, 0, 0]])
+            return None
         m = np.gradient(q, t, axis=0)
         h = np.diff(t)[:, None]
         seg = np.hstack((q[:-1], h * m[:-1], q[1:], h * m[1:]))
@@ -135,8 +137,6 @@ class _Path:
     def at(self, s: FloatArray) -> tuple[FloatArray, FloatArray]:
         """Positions and time derivatives ``(N, 3)`` at times ``s``; held outside the path."""
         t = self.t_s
-        if len(t) < 2:
-            return np.broadcast_to(self.segments[0, :3], (len(s), 3)).copy(), np.zeros((len(s), 3))
         k = np.minimum(np.maximum(np.searchsorted(t, s, side="right") - 1, 0), len(t) - 2)
         t0 = np.take(t, k)
         h = np.take(t, k + 1) - t0
@@ -486,7 +486,7 @@ def solve_relloc(
             pp = np.asarray(dot_path[1], dtype=np.float64).reshape(-1, 3)
             good = np.isfinite(pt) & np.isfinite(pp).all(1)
             path = _Path.build(pt[good], pp[good])
-        lag_on = len(path.t_s) >= 2
+        lag_on = path is not None
     prob = _Problem(o, d, p, t, path, cfg.loss, math.radians(cfg.loss_scale_deg))
     base_free = [_TX, _TY, _YAW] if fix_z_m is not None else [_TX, _TY, _TZ, _YAW]
     bounds = (cfg.lag_min_s, cfg.lag_max_s)
