@@ -139,6 +139,35 @@ def test_lag_zero_estimates_zero_and_pose_no_worse() -> None:
     assert np.median(errors) <= np.median(blind) * 1.02
 
 
+def test_a_lag_chosen_by_the_residual_alone_overfits_the_f_test_keeps_zero(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """True lag 0 and a slowly drifting bias (which a lag can partly mimic)."""
+    runs = [simulate_run(seed, params=ParticipantParams(lag_s=0.0, noise_deg=2.0, bias_deg=3.0))
+            for seed in range(12)]
+    tested = [solve_run(run) for run in runs]
+    monkeypatch.setattr(  # keep the lag whenever it lowers the mean angle at all
+        solver_module, "_lag_significant",
+        lambda fit0, fit1, n, cfg: float(fit1.angles.mean()) < float(fit0.angles.mean()),
+    )
+    greedy = [solve_run(run) for run in runs]
+    assert sum(r.lag_s != 0.0 for r in greedy) >= 10
+    assert all(g.residual_deg <= t.residual_deg for g, t in zip(greedy, tested, strict=True))
+    assert sum(r.lag_s != 0.0 for r in tested) <= 2
+    # The smaller residual bought nothing: the pose is no better.
+    truths = [run.true_pose for run in runs]
+    tested_err = np.median([pos_error(r, p) for r, p in zip(tested, truths, strict=True)])
+    greedy_err = np.median([pos_error(r, p) for r, p in zip(greedy, truths, strict=True)])
+    assert tested_err <= greedy_err * 1.02
+
+
+def test_a_dot_path_too_short_to_shift_leaves_the_lag_out() -> None:
+    truth = pose_from_stand(3.0, 0.5, 2.5)
+    o, d, p, t = exact_pairs(truth)
+    r = solve_relloc(o, d, p, t, dot_path=(t[:1], p[:1]))
+    assert r.accepted and r.lag_s == 0.0 and pos_error(r, truth) < 1e-6
+
+
 def test_robust_loss_resists_glances() -> None:
     params = ParticipantParams(lag_s=0.0, noise_deg=2.0, glance_fraction=0.15)
     robust, plain = [], []
