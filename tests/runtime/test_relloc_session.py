@@ -1,4 +1,5 @@
-"""A relloc session: refuses a shape the turret cannot draw before touching a device.
+"""A relloc session: refuses a shape the turret cannot draw before touching a device,
+and refuses rays with no floor point.
 
 The full session on the simulated devices runs in ``tests/cli/test_relloc_demo.py``.
 """
@@ -12,9 +13,11 @@ from laserturret.config import Settings
 from laserturret.devices.metawear.client import create_imu
 from laserturret.devices.servo_bus import create_servo_bus
 from laserturret.geometry.pointing import PointingModel
-from laserturret.geometry.trajectories import Trajectory
+from laserturret.geometry.trajectories import Trajectory, circle
 from laserturret.geometry.turret import Turret, TurretUnreachableError, UnreachableReason
+from laserturret.relloc.solver import RellocReason
 from laserturret.runtime.relloc_session import run_relloc_session
+from laserturret.sim.metawear_board import MetaMotionR, ScriptedMotion
 
 
 async def test_unreachable_shape_is_refused_up_front() -> None:
@@ -29,3 +32,29 @@ async def test_unreachable_shape_is_refused_up_front() -> None:
         )
     assert err.value.reason is UnreachableReason.BEYOND_RANGE
     assert servos.status().commands == 0
+
+
+async def test_rays_with_no_floor_point_are_refused_and_counted() -> None:
+    s = Settings()
+    model = PointingModel.from_config(s.body, s.pointing)
+    # The user holds the arm up at a point above eye height: no floor point at all.
+    board = MetaMotionR(ScriptedMotion.still(model.quat_pointing_at([3.0, 0.0, 3.0])),
+                        realtime=True)
+    servos = create_servo_bus(s.servos)
+    imu = create_imu(s.imu, transport_factory=board.transport_factory)
+    await servos.start()
+    try:
+        await imu.start()
+        try:
+            session = await run_relloc_session(
+                servos=servos, imu=imu, turret=Turret.from_config(s.turret), pointing=model,
+                trajectory=circle((1.5, 0.0), 0.5, duration_s=0.2), config=s.relloc,
+            )
+        finally:
+            await imu.close()
+    finally:
+        await servos.close()
+    assert session.rays > 0
+    assert session.rays_invalid == session.rays
+    assert session.result.n_pairs == 0
+    assert session.result.reason is RellocReason.TOO_FEW_PAIRS

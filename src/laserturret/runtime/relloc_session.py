@@ -2,10 +2,10 @@
 
 The turret draws the trajectory at its rate, one SyncWrite per tick; every commanded
 dot is stamped when it goes to the bus. Every IMU sample becomes a pointing ray
-stamped at its arrival. Rays are paired with the dot commanded at (ray time - lag)
-and the solve runs in an executor, so the loop keeps ticking. The daemon's relloc
-states call :func:`run_relloc_session`; ``laserturret sim relloc`` runs it on the
-simulated devices.
+stamped at its arrival; a ray with no floor point is refused and counted. Rays are
+paired with the dot commanded at (ray time - lag) and the solve runs in an executor,
+so the loop keeps ticking. ``laserturret relloc demo`` runs it on the simulated
+devices; the daemon's relloc states are meant to call :func:`run_relloc_session`.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import numpy as np
 from laserturret.config.relloc import RellocConfig
 from laserturret.devices.imu import Imu
 from laserturret.devices.servo_bus import ServoBus
-from laserturret.geometry.pointing import PointingModel
+from laserturret.geometry.pointing import Miss, PointingModel
 from laserturret.geometry.trajectories import Trajectory
 from laserturret.geometry.turret import Turret
 from laserturret.relloc.pairing import NS_PER_S, PairingBuffer
@@ -72,7 +72,12 @@ async def run_relloc_session(
         nonlocal rays
         async for sample in imu.samples():
             ray = pointing.ray(sample.q_world_sensor)
-            buffer.push_ray(sample.stamp_ns, ray.origin, ray.direction)
+            if isinstance(pointing.intersect(ray), Miss):
+                # No floor point (above the horizon, out of range): whatever the user
+                # points at, it is not the dot on the floor.
+                buffer.push_ray(sample.stamp_ns, None, None)
+            else:
+                buffer.push_ray(sample.stamp_ns, ray.origin, ray.direction)
             rays += 1
 
     ticker = Ticker(trajectory.rate_hz)
