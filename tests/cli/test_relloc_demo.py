@@ -21,3 +21,11 @@ def test_demo_localizes_the_simulated_person(capsys: pytest.CaptureFixture[str])
     assert report["user_error_m"] < 0.3
     assert 0.1 < report["lag_s"] < 0.4  # the person trails the dot by 0.25 s
     assert report["marked_user_base_m"] is not None
+
+
+@pytest.mark.parametrize("bad", [["--seed", "-1"], ["--noise-deg", "-2"], ["--lag", "nan"]])
+def test_bad_participant_is_a_usage_error(
+    bad: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["relloc", "demo", *bad]) == 2
+    assert "relloc demo" in capsys.readouterr().err

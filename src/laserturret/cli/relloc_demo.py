@@ -12,8 +12,9 @@ import argparse
 import asyncio
 import json
 import math
+import sys
 
-from laserturret.cli import EXIT_NO_ANSWER, EXIT_OK
+from laserturret.cli import EXIT_NO_ANSWER, EXIT_OK, EXIT_USAGE
 from laserturret.config import Settings, load_settings
 from laserturret.devices.metawear.client import create_imu
 from laserturret.devices.servo_bus import create_servo_bus
@@ -43,6 +44,10 @@ def register_demo(cmds: argparse._SubParsersAction[argparse.ArgumentParser]) -> 
 
 
 def _demo(args: argparse.Namespace) -> int:
+    if args.seed < 0 or not args.noise_deg >= 0.0 or not math.isfinite(args.lag):
+        print("laserturret: relloc demo: --seed and --noise-deg must be >= 0, --lag finite",
+              file=sys.stderr)
+        return EXIT_USAGE
     settings = load_settings(args.config)
     params = ParticipantParams(lag_s=args.lag, noise_deg=args.noise_deg)
     report = asyncio.run(_run(settings, params, args.seed))
@@ -98,7 +103,8 @@ async def _run(settings: Settings, params: ParticipantParams, seed: int) -> dict
         else round(user_position_error_m(scenario.true_pose, result.pose), 3),
         "yaw_error_deg": None if result.pose is None
         else round(math.degrees(abs(wrap_angle(result.pose.yaw - scenario.true_pose.yaw))), 2),
-        "residual_deg": round(result.residual_deg, 2),
+        "residual_deg": round(result.residual_deg, 2) if math.isfinite(result.residual_deg)
+        else None,
         "lag_s": round(result.lag_s, 3),
         "n_pairs": result.n_pairs,
         "solve_ms": round(result.solve_ms, 2),
