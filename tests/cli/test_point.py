@@ -34,8 +34,15 @@ def test_point_above_horizon_exits_3(capsys: pytest.CaptureFixture[str]) -> None
     assert out["reason"] == "ray points at or above the horizon"
 
 
-def test_zero_quaternion_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["point", "0", "0", "0", "0"]) == 2
+@pytest.mark.parametrize(
+    "q", [["0", "0", "0", "0"], ["nan", "0", "0", "1"], ["1", "inf", "0", "0"]]
+)
+def test_zero_or_non_finite_quaternion_exits_2(
+    q: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["point", *q]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and "quaternion" in captured.err
 
 
 def test_human_readable_output(capsys: pytest.CaptureFixture[str]) -> None:

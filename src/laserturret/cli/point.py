@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 import numpy as np
 
@@ -27,8 +28,9 @@ def _point(args: argparse.Namespace) -> int:
     settings = load_settings(args.config)
     model = PointingModel.from_config(settings.body, settings.pointing)
     q = np.array([args.qx, args.qy, args.qz, args.qw])
-    if np.linalg.norm(q) < 1e-9:
-        print("laserturret point: the quaternion has zero length")
+    if not (np.isfinite(q).all() and np.linalg.norm(q) >= 1e-9):
+        print("laserturret: point: the quaternion must be finite and of non-zero length",
+              file=sys.stderr)
         return EXIT_USAGE
     ray = model.ray(q)
     hit = model.intersect(ray)
