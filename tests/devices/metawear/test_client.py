@@ -275,6 +275,25 @@ async def test_reconnect_backs_off_while_board_is_out_of_range() -> None:
     await imu.close()
 
 
+async def test_reconnect_delay_grows_by_the_factor() -> None:
+    board, imu = make(reconnect_initial_s=0.04, reconnect_max_s=0.16, reconnect_factor=2.0)
+    await imu.start()
+    events = imu.link_events()
+    board.advertising = False
+    board.drop_link()
+    loop = asyncio.get_running_loop()
+    attempts = []
+    while len(attempts) < 5:
+        await wait_state(events, LinkState.CONNECTING)
+        attempts.append(loop.time())
+    await imu.close()
+    # Failures 1, 2, 3, 4 wait 0.08, 0.16 (capped), 0.16, 0.16 s before the next try.
+    # Lower bounds only: a busy machine makes gaps longer, never shorter.
+    gaps = [b - a for a, b in itertools.pairwise(attempts)]
+    for gap, delay in zip(gaps, [0.08, 0.16, 0.16, 0.16], strict=True):
+        assert gap >= 0.95 * delay
+
+
 async def test_clean_shutdown_leaves_the_board_idle() -> None:
     board, imu = make()
     await imu.start()
