@@ -81,7 +81,7 @@ def test_slerp_moves_along_the_shorter_arc_at_constant_rate(
     a: np.ndarray, b: np.ndarray, u: float
 ) -> None:
     qa, qb = a / np.linalg.norm(a), b / np.linalg.norm(b)
-    m = quat_slerp(a, b, u)
+    m = np.array(quat_slerp(a, b, u))
     assert math.isclose(float(np.linalg.norm(m)), 1.0, abs_tol=1e-12)
     total = _rotation_angle(qa, qb)  # at most pi: the shorter way round
     assert _rotation_angle(qa, m) == pytest.approx(u * total, abs=1e-6)
@@ -92,6 +92,9 @@ def test_slerp_ends_and_sign() -> None:
     a, b = quat_from_yaw(0.2), quat_from_yaw(1.0)
     np.testing.assert_allclose(quat_slerp(a, b, 0.0), a, atol=1e-15)
     np.testing.assert_allclose(quat_slerp(a, b, 1.0), b, atol=1e-15)
+    np.testing.assert_allclose(quat_slerp(2.0 * a, 0.5 * b, 0.5), quat_from_yaw(0.6), atol=1e-12)
+    with pytest.raises(ValueError, match="zero length"):
+        quat_slerp(a, [0.0, 0.0, 0.0, 0.0], 0.5)
     np.testing.assert_allclose(quat_slerp(a, -b, 0.5), quat_from_yaw(0.6), atol=1e-12)
     # Nearly equal ends take the linear branch and still land on the arc.
     np.testing.assert_allclose(

@@ -12,6 +12,7 @@ z up). Relloc estimates ``T_human_base``: ``p_human = Rz(yaw) p_base + t``.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -87,23 +88,35 @@ def quat_from_yaw(yaw_rad: float) -> FloatArray:
     return np.array([0.0, 0.0, math.sin(h), math.cos(h)])
 
 
-def quat_slerp(a: ArrayLike, b: ArrayLike, u: float) -> FloatArray:
+def quat_slerp(a: Sequence[float], b: Sequence[float], u: float) -> Quat:
     """The unit rotation ``u`` of the way from ``a`` (``u = 0``) to ``b`` (``u = 1``).
 
     Spherical linear interpolation along the shorter arc (``b`` is negated when the
     two lie in opposite hemispheres); inputs need not be unit length. One
-    quaternion each, shape ``(4,)``.
+    quaternion each, in plain float arithmetic: simulators call it per sample.
+
+    Raises:
+        ValueError: a quaternion has (nearly) zero length.
     """
-    p = quat_normalize(a)
-    q = quat_normalize(b)
-    dot = float(p @ q)
+    p = [float(c) for c in a]
+    q = [float(c) for c in b]
+    na = math.sqrt(sum(c * c for c in p))
+    nb = math.sqrt(sum(c * c for c in q))
+    if na < 1e-12 or nb < 1e-12:
+        raise ValueError("quaternion has zero length")
+    dot = sum(x * y for x, y in zip(p, q, strict=True)) / (na * nb)
+    sign = 1.0
     if dot < 0.0:
-        q, dot = -q, -dot
+        sign, dot = -1.0, -dot
     if dot > SLERP_LINEAR_DOT:
-        return quat_normalize(p + u * (q - p))
-    theta = math.acos(dot)
-    mixed = (math.sin((1.0 - u) * theta) * p + math.sin(u * theta) * q) / math.sin(theta)
-    return quat_normalize(mixed)
+        wa, wb = 1.0 - u, u
+    else:
+        theta = math.acos(dot)
+        wa, wb = math.sin((1.0 - u) * theta), math.sin(u * theta)
+    wa, wb = wa / na, sign * wb / nb
+    m = [wa * x + wb * y for x, y in zip(p, q, strict=True)]
+    n = math.sqrt(sum(c * c for c in m))
+    return (m[0] / n, m[1] / n, m[2] / n, m[3] / n)
 
 
 def quat_to_matrix(q: ArrayLike) -> FloatArray:

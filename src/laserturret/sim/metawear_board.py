@@ -124,7 +124,7 @@ class ScriptedMotion:
         if any(b <= a for a, b in itertools.pairwise(times)):
             raise ValueError("key frame times must increase")
         self._times = times
-        self._quats = [quat_normalize(q) for _, q in keyframes]
+        self._quats = [quat_tuple(quat_normalize(q)) for _, q in keyframes]
 
     @classmethod
     def still(cls, q: ArrayLike = IDENTITY_QUAT) -> ScriptedMotion:
@@ -146,12 +146,12 @@ class ScriptedMotion:
     def orientation_at(self, t_s: float) -> Quat:
         times = self._times
         if t_s <= times[0]:
-            return quat_tuple(self._quats[0])
+            return self._quats[0]
         if t_s >= times[-1]:
-            return quat_tuple(self._quats[-1])
+            return self._quats[-1]
         i = next(k for k in range(1, len(times)) if times[k] >= t_s)
         u = (t_s - times[i - 1]) / (times[i] - times[i - 1])
-        return quat_tuple(quat_slerp(self._quats[i - 1], self._quats[i], u))
+        return quat_slerp(self._quats[i - 1], self._quats[i], u)
 
 
 @dataclass
