@@ -4,9 +4,10 @@
   with the emulator in real time (fusion at 100 Hz, decimated to 50 Hz).
 - ``decode_us``: mean cost of decoding one quaternion notification (codec only).
 - ``latency_p50_ms`` / ``latency_p99_ms``: from the notification's arrival at the
-  client (its ``stamp_ns``) to the sample being in the hands of a coroutine awaiting
-  ``samples()``, i.e. ready for the loop. The radio is not modelled: on hardware add
-  about one BLE connection interval plus the BlueZ D-Bus hop.
+  client (its ``stamp_ns``) to the pointing ray computed from it by a coroutine
+  awaiting ``samples()`` (the configured pointing model), i.e. the ray ready for the
+  loop. The radio is not modelled: on hardware add about one BLE connection interval
+  plus the BlueZ D-Bus hop.
 - ``capacity_samples_per_s``: notifications the client absorbs per second when the
   emulator sends them as one burst (headroom above the 100 Hz stream).
 
@@ -21,9 +22,11 @@ import json
 import statistics
 import time
 
+from laserturret.config import Settings
 from laserturret.config.imu import ImuConfig
 from laserturret.devices.metawear import codec
 from laserturret.devices.metawear.client import MetaWearImu
+from laserturret.geometry.pointing import PointingModel
 from laserturret.log import configure_logging
 from laserturret.sim.metawear_board import MetaMotionR, ScriptedMotion
 
@@ -46,8 +49,12 @@ async def bench_realtime(duration_s: float) -> tuple[float, list[float]]:
     await imu.start()
     latencies_ms: list[float] = []
 
+    settings = Settings()
+    model = PointingModel.from_config(settings.body, settings.pointing)
+
     async def consume() -> None:
         async for s in imu.samples():
+            model.ray(s.q_world_sensor)
             latencies_ms.append((time.monotonic_ns() - s.stamp_ns) / 1e6)
 
     task = asyncio.create_task(consume())
