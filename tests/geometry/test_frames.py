@@ -19,6 +19,7 @@ from laserturret.geometry.frames import (
     quat_from_yaw,
     quat_multiply,
     quat_rotate,
+    quat_rotate_point,
     quat_slerp,
     quat_to_matrix,
     quat_tuple,
@@ -100,6 +101,16 @@ def test_slerp_ends_and_sign() -> None:
     np.testing.assert_allclose(
         quat_slerp(a, quat_from_yaw(0.21), 0.5), quat_from_yaw(0.205), atol=1e-9
     )
+
+
+@given(quats, arrays(np.float64, 3, elements=finite))
+def test_rotate_point_matches_the_matrix_form(q: np.ndarray, v: np.ndarray) -> None:
+    np.testing.assert_allclose(quat_rotate_point(q, v), quat_rotate(q, v), atol=1e-12)
+
+
+def test_rotate_point_refuses_a_zero_quaternion() -> None:
+    with pytest.raises(ValueError, match="zero length"):
+        quat_rotate_point([0.0, 0.0, 0.0, 0.0], [1.0, 0.0, 0.0])
 
 
 def test_quat_tuple_gives_plain_floats() -> None:

@@ -88,7 +88,9 @@ def quat_from_yaw(yaw_rad: float) -> FloatArray:
     return np.array([0.0, 0.0, math.sin(h), math.cos(h)])
 
 
-def quat_slerp(a: Sequence[float], b: Sequence[float], u: float) -> Quat:
+def quat_slerp(
+    a: Sequence[float] | FloatArray, b: Sequence[float] | FloatArray, u: float
+) -> Quat:
     """The unit rotation ``u`` of the way from ``a`` (``u = 0``) to ``b`` (``u = 1``).
 
     Spherical linear interpolation along the shorter arc (``b`` is negated when the
@@ -161,6 +163,30 @@ def quat_rotate(q: ArrayLike, v: ArrayLike) -> FloatArray:
     """``v`` rotated by ``q``; broadcasts ``(4,)``/``(N, 4)`` against ``(3,)``/``(N, 3)``."""
     m = quat_to_matrix(q)
     return np.asarray(np.einsum("...ij,...j->...i", m, np.asarray(v, dtype=np.float64)))
+
+
+def quat_rotate_point(
+    q: Sequence[float] | FloatArray, v: Sequence[float] | FloatArray
+) -> tuple[float, float, float]:
+    """One vector ``v`` rotated by one quaternion ``q`` (normalised first), in plain
+    float arithmetic: the per-sample form of :func:`quat_rotate`.
+
+    Raises:
+        ValueError: ``q`` has (nearly) zero length.
+    """
+    qx, qy, qz, qw = (float(c) for c in q)
+    n = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    if n < 1e-12:
+        raise ValueError("quaternion has zero length")
+    qx, qy, qz, qw = qx / n, qy / n, qz / n, qw / n
+    vx, vy, vz = (float(c) for c in v)
+    # v' = v + w t + q x t with t = 2 q x v.
+    tx, ty, tz = 2.0 * (qy * vz - qz * vy), 2.0 * (qz * vx - qx * vz), 2.0 * (qx * vy - qy * vx)
+    return (
+        vx + qw * tx + qy * tz - qz * ty,
+        vy + qw * ty + qz * tx - qx * tz,
+        vz + qw * tz + qx * ty - qy * tx,
+    )
 
 
 def rot_z(yaw_rad: float) -> FloatArray:

@@ -31,6 +31,7 @@ from laserturret.geometry.frames import (
     quat_from_matrix,
     quat_normalize,
     quat_rotate,
+    quat_rotate_point,
     quat_to_matrix,
     quat_tuple,
     rot_z,
@@ -179,15 +180,7 @@ class PointingModel:
 
         Scalar arithmetic (this runs at the IMU rate); equals :meth:`rays` for one row.
         """
-        qx, qy, qz, qw = (float(c) for c in np.asarray(q_imu, dtype=np.float64))
-        qn = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
-        qx, qy, qz, qw = qx / qn, qy / qn, qz / qn, qw / qn
-        ax, ay, az = self._axis_sensor
-        # v' = v + w t + q x t with t = 2 q x v (rotation of v by a unit quaternion).
-        tx, ty, tz = 2.0 * (qy * az - qz * ay), 2.0 * (qz * ax - qx * az), 2.0 * (qx * ay - qy * ax)
-        dx = ax + qw * tx + qy * tz - qz * ty
-        dy = ay + qw * ty + qz * tx - qx * tz
-        dz = az + qw * tz + qx * ty - qy * tx
+        dx, dy, dz = quat_rotate_point(np.asarray(q_imu, dtype=np.float64), self._axis_sensor)
         c, s = self._yaw_cos_sin
         body = self.body
         length = body.arm_length_m
