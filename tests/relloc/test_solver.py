@@ -30,9 +30,8 @@ EYE = np.array([0.0, 0.0, 1.7])
 def pose_from_stand(distance_m: float, bearing: float, heading: float) -> Pose4:
     """The pose of base_frame in human_footprint for a user standing ``distance_m``
     from the path centre (1.5, 0) at ``bearing``, facing ``heading`` (base_frame)."""
-    user = np.array([1.5 + distance_m * math.cos(bearing), distance_m * math.sin(bearing)])
-    c, s = math.cos(-heading), math.sin(-heading)
-    return Pose4(-(c * user[0] - s * user[1]), -(s * user[0] + c * user[1]), 0.0, -heading)
+    user = Pose4(1.5 + distance_m * math.cos(bearing), distance_m * math.sin(bearing), 0.0, heading)
+    return user.inverse()
 
 
 def exact_pairs(

@@ -214,11 +214,11 @@ def random_pose(rng: np.random.Generator, center_xy: tuple[float, float] = (1.5,
     heading (the IMU's yaw origin is arbitrary)."""
     r = rng.uniform(STAND_MIN_M, STAND_MAX_M)
     bearing = rng.uniform(-math.pi, math.pi)
-    user_b = np.array([center_xy[0] + r * math.cos(bearing), center_xy[1] + r * math.sin(bearing)])
     heading = rng.uniform(-math.pi, math.pi)  # the human x axis, seen in base_frame
-    c, s = math.cos(-heading), math.sin(-heading)
-    t = -np.array([c * user_b[0] - s * user_b[1], s * user_b[0] + c * user_b[1]])
-    return Pose4(float(t[0]), float(t[1]), 0.0, math.atan2(s, c))
+    user_in_base = Pose4(
+        center_xy[0] + r * math.cos(bearing), center_xy[1] + r * math.sin(bearing), 0.0, heading
+    )
+    return user_in_base.inverse()
 
 
 def simulate_run(
