@@ -18,6 +18,8 @@ def test_demo_localizes_the_simulated_person(capsys: pytest.CaptureFixture[str])
     assert report["dots_commanded"] + report["tick_overruns"] == 250
     assert report["servo_syncwrites"] >= report["dots_commanded"]
     assert report["rays"] >= 240
+    # The last dot is held after the shape: the trailing user's last rays pair with it.
+    assert report["n_pairs"] > report["dots_commanded"]
     assert report["user_error_m"] < 0.3
     assert 0.1 < report["lag_s"] < 0.4  # the person trails the dot by 0.25 s
     assert report["marked_user_base_m"] is not None

@@ -26,8 +26,8 @@ from laserturret.relloc.pairing import NS_PER_S, PairingBuffer
 from laserturret.relloc.solver import RellocResult, submit_solve
 from laserturret.runtime.tick import Ticker, TickStats, monotonic_ns
 
-#: Rays keep coming this long after the last dot: a user who trails the dot by up to
-#: the maximum lag is still pointing at the last part of the shape.
+#: The last dot is held this long after the shape ends: a user who trails the dot is
+#: still pointing at its last part, and those rays pair with the held dot.
 TAIL_S = 0.5
 
 
@@ -82,16 +82,22 @@ async def run_relloc_session(
 
     ticker = Ticker(trajectory.rate_hz)
     collector = asyncio.create_task(collect_rays())
+    held: int | None = None  # index of the last dot the bus accepted
+    end = n + round(TAIL_S * trajectory.rate_hz)
     try:
         async for tick in ticker.run():
             i = tick.index  # a skipped tick skips its point: the shape keeps its timing
-            if i >= n:
+            if i >= end:
                 break
             stamp = monotonic_ns()
-            if servos.command(float(pan[i]), float(tilt[i]), stamp).accepted:
+            if i >= n:
+                # Nothing new is commanded: the dot stays where the bus last put it.
+                if held is not None:
+                    buffer.push_dot(stamp, trajectory.points_base[held])
+            elif servos.command(float(pan[i]), float(tilt[i]), stamp).accepted:
                 buffer.push_dot(stamp, trajectory.points_base[i])
                 stamps[i], sent[i] = stamp, True
-        await asyncio.sleep(TAIL_S)
+                held = i
     finally:
         collector.cancel()
         with contextlib.suppress(asyncio.CancelledError):
