@@ -2,9 +2,9 @@
 
 Keys: ``ik_scalar_us`` (one :meth:`Turret.inverse` call on a float triple),
 ``ik_batch_us_per_point`` (:meth:`Turret.inverse_batch` on 10,000 floor targets,
-per point), ``ray_us`` (one ``PointingModel.ray(quat)`` call; ``null`` when the
-pointing model is not available). Each figure is the best of several repeats, so
-that other load on the machine inflates it as little as possible.
+per point), ``ray_us`` (one ``PointingModel.ray(quat)`` call). Each figure is the
+best of several repeats, so that other load on the machine inflates it as little as
+possible.
 
 Run: ``PYTHONPATH=src python scripts/bench_geometry.py``.
 """
@@ -19,6 +19,7 @@ from collections.abc import Callable
 import numpy as np
 
 from laserturret.config import load_settings
+from laserturret.geometry.pointing import PointingModel
 from laserturret.geometry.turret import Turret
 
 BATCH_POINTS = 10_000
@@ -59,12 +60,8 @@ def bench_ik(turret: Turret) -> tuple[float, float]:
     return scalar_us, batch_us
 
 
-def bench_ray() -> float | None:
-    """Microseconds per pointing ray, or ``None`` without the pointing model."""
-    try:
-        from laserturret.geometry.pointing import PointingModel
-    except ImportError:
-        return None
+def bench_ray() -> float:
+    """Microseconds per pointing ray with the configured body and mounting."""
     settings = load_settings()
     model = PointingModel.from_config(settings.body, settings.pointing)
     rng = np.random.default_rng(SEED)
@@ -88,7 +85,7 @@ def main() -> None:
     print(json.dumps({
         "ik_scalar_us": round(scalar_us, 3),
         "ik_batch_us_per_point": round(batch_us, 4),
-        "ray_us": None if ray_us is None else round(ray_us, 3),
+        "ray_us": round(ray_us, 3),
     }))
 
 
