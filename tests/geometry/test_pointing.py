@@ -141,9 +141,14 @@ def test_explicit_measures_override_derived_ones() -> None:
     assert BodyMeasures.from_config(BodyConfig(handedness="ignore")).shoulder_y_m == 0.0
 
 
-def test_invalid_quaternion_refused() -> None:
-    with pytest.raises(ValueError, match="zero length"):
-        PointingModel.from_config(SETTINGS.body, PointingConfig(imu_mount_quat=(0, 0, 0, 0)))
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [("imu_mount_quat", (0, 0, 0, 0)), ("imu_mount_quat", (0, 0, math.nan, 1)),
+     ("arm_axis", (0, 0, 0)), ("arm_axis", (math.inf, 0, 0)), ("yaw_origin_rad", math.nan)],
+)
+def test_unusable_mounting_is_a_config_error_naming_the_key(key: str, value: object) -> None:
+    with pytest.raises(ValueError, match=key):
+        PointingConfig.model_validate({key: value})
 
 
 def test_floor_is_default_surface() -> None:

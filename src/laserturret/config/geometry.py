@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 from pydantic import Field, model_validator
@@ -80,6 +81,15 @@ class PointingConfig(Section):
     arm_axis: Vec3 = (1.0, 0.0, 0.0)
     yaw_origin_rad: float = 0.0
     max_range_m: float = Field(7.0, gt=0.0, description="no floor point farther than this")
+
+    @model_validator(mode="after")
+    def _rotations_usable(self) -> PointingConfig:
+        for name, vec in (("imu_mount_quat", self.imu_mount_quat), ("arm_axis", self.arm_axis)):
+            if not all(math.isfinite(c) for c in vec) or sum(c * c for c in vec) < 1e-12:
+                raise ValueError(f"{name} must be finite and not the zero vector")
+        if not math.isfinite(self.yaw_origin_rad):
+            raise ValueError("yaw_origin_rad must be finite")
+        return self
 
 
 class TrajectoryConfig(Section):
