@@ -79,6 +79,14 @@ def test_aim_unreachable_exits_3_with_reason(
     assert r == {"reachable": False, "reason": reason, "detail": r["detail"]}
 
 
+@pytest.mark.parametrize("xyz", [("nan", "0", "0"), ("1", "0", "inf")])
+def test_aim_non_finite_target_is_bad_input(
+    xyz: tuple[str, str, str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, out, err = _run(capsys, "turret", "aim", *xyz, "--json")
+    assert code == 2 and out == "" and "finite" in err
+
+
 def test_aim_text(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = _run(capsys, "turret", "aim", "1", "0", "0")
     assert code == 0

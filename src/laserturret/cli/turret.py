@@ -86,6 +86,9 @@ def _vec(v: Any) -> list[float] | None:
 def _aim(args: argparse.Namespace) -> int:
     turret = Turret.from_config(load_settings(args.config).turret)
     target = np.array([args.x, args.y, args.z])
+    if not np.isfinite(target).all():
+        print("laserturret: turret aim: X Y Z must be finite numbers", file=sys.stderr)
+        return EXIT_USAGE
     plane = Plane.horizontal(args.z) if args.plane == "floor" else turret.wall
     assert plane is not None  # from_config always sets the wall
     try:
