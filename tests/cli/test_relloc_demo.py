@@ -15,7 +15,8 @@ def test_demo_localizes_the_simulated_person(capsys: pytest.CaptureFixture[str])
     assert code == 0
     assert report["accepted"] is True
     # Every dot went to the bus as one SyncWrite; the bracelet streamed at 50 Hz.
-    assert report["dots_commanded"] + report["tick_overruns"] == 250
+    # (a skipped tick skips its dot; the overruns also count the ticks of the held tail)
+    assert report["dots_commanded"] <= 250 <= report["dots_commanded"] + report["tick_overruns"]
     assert report["servo_syncwrites"] >= report["dots_commanded"]
     assert report["rays"] >= 240
     # The last dot is held after the shape: the trailing user's last rays pair with it.
