@@ -30,9 +30,8 @@ EYE = np.array([0.0, 0.0, 1.7])
 def pose_from_stand(distance_m: float, bearing: float, heading: float) -> Pose4:
     """The pose of base_frame in human_footprint for a user standing ``distance_m``
     from the path centre (1.5, 0) at ``bearing``, facing ``heading`` (base_frame)."""
-    user = np.array([1.5 + distance_m * math.cos(bearing), distance_m * math.sin(bearing)])
-    c, s = math.cos(-heading), math.sin(-heading)
-    return Pose4(-(c * user[0] - s * user[1]), -(s * user[0] + c * user[1]), 0.0, -heading)
+    user = Pose4(1.5 + distance_m * math.cos(bearing), distance_m * math.sin(bearing), 0.0, heading)
+    return user.inverse()
 
 
 def exact_pairs(
@@ -137,6 +136,35 @@ def test_lag_zero_estimates_zero_and_pose_no_worse() -> None:
     assert max(abs(v) for v in lags) < 0.05
     assert sum(v == 0.0 for v in lags) >= 6  # the F-test keeps lag 0 most of the time
     assert np.median(errors) <= np.median(blind) * 1.02
+
+
+def test_a_lag_chosen_by_the_residual_alone_overfits_the_f_test_keeps_zero(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """True lag 0 and a slowly drifting bias (which a lag can partly mimic)."""
+    runs = [simulate_run(seed, params=ParticipantParams(lag_s=0.0, noise_deg=2.0, bias_deg=3.0))
+            for seed in range(12)]
+    tested = [solve_run(run) for run in runs]
+    monkeypatch.setattr(  # keep the lag whenever it lowers the mean angle at all
+        solver_module, "_lag_significant",
+        lambda fit0, fit1, n, cfg: float(fit1.angles.mean()) < float(fit0.angles.mean()),
+    )
+    greedy = [solve_run(run) for run in runs]
+    assert sum(r.lag_s != 0.0 for r in greedy) >= 10
+    assert all(g.residual_deg <= t.residual_deg for g, t in zip(greedy, tested, strict=True))
+    assert sum(r.lag_s != 0.0 for r in tested) <= 2
+    # The smaller residual bought nothing: the pose is no better.
+    truths = [run.true_pose for run in runs]
+    tested_err = np.median([pos_error(r, p) for r, p in zip(tested, truths, strict=True)])
+    greedy_err = np.median([pos_error(r, p) for r, p in zip(greedy, truths, strict=True)])
+    assert tested_err <= greedy_err * 1.02
+
+
+def test_a_dot_path_too_short_to_shift_leaves_the_lag_out() -> None:
+    truth = pose_from_stand(3.0, 0.5, 2.5)
+    o, d, p, t = exact_pairs(truth)
+    r = solve_relloc(o, d, p, t, dot_path=(t[:1], p[:1]))
+    assert r.accepted and r.lag_s == 0.0 and pos_error(r, truth) < 1e-6
 
 
 def test_robust_loss_resists_glances() -> None:

@@ -12,11 +12,13 @@ import argparse
 import asyncio
 import json
 import math
+import sys
 
-from laserturret.cli import EXIT_NO_ANSWER, EXIT_OK
+from laserturret.cli import EXIT_NO_ANSWER, EXIT_OK, EXIT_USAGE
 from laserturret.config import Settings, load_settings
 from laserturret.devices.metawear.client import create_imu
 from laserturret.devices.servo_bus import create_servo_bus
+from laserturret.geometry.frames import wrap_angle
 from laserturret.geometry.pointing import PointingModel
 from laserturret.geometry.trajectories import infinity_from_config
 from laserturret.geometry.turret import Turret, Unreachable
@@ -42,6 +44,10 @@ def register_demo(cmds: argparse._SubParsersAction[argparse.ArgumentParser]) -> 
 
 
 def _demo(args: argparse.Namespace) -> int:
+    if args.seed < 0 or not args.noise_deg >= 0.0 or not math.isfinite(args.lag):
+        print("laserturret: relloc demo: --seed and --noise-deg must be >= 0, --lag finite",
+              file=sys.stderr)
+        return EXIT_USAGE
     settings = load_settings(args.config)
     params = ParticipantParams(lag_s=args.lag, noise_deg=args.noise_deg)
     report = asyncio.run(_run(settings, params, args.seed))
@@ -96,9 +102,9 @@ async def _run(settings: Settings, params: ParticipantParams, seed: int) -> dict
         "user_error_m": None if result.pose is None
         else round(user_position_error_m(scenario.true_pose, result.pose), 3),
         "yaw_error_deg": None if result.pose is None
-        else round(math.degrees(abs(math.remainder(result.pose.yaw - scenario.true_pose.yaw,
-                                                     2 * math.pi))), 2),
-        "residual_deg": round(result.residual_deg, 2),
+        else round(math.degrees(abs(wrap_angle(result.pose.yaw - scenario.true_pose.yaw))), 2),
+        "residual_deg": round(result.residual_deg, 2) if math.isfinite(result.residual_deg)
+        else None,
         "lag_s": round(result.lag_s, 3),
         "n_pairs": result.n_pairs,
         "solve_ms": round(result.solve_ms, 2),

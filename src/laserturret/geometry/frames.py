@@ -12,6 +12,7 @@ z up). Relloc estimates ``T_human_base``: ``p_human = Rz(yaw) p_base + t``.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,7 +20,21 @@ from numpy.typing import ArrayLike, NDArray
 
 FloatArray = NDArray[np.float64]
 
-IDENTITY_QUAT: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
+Quat = tuple[float, float, float, float]
+"""One quaternion as plain floats ``(x, y, z, w)``: the form device roles carry."""
+
+IDENTITY_QUAT: Quat = (0.0, 0.0, 0.0, 1.0)
+
+#: Above this cosine of the angle between two quaternions (about 3.6 degrees of
+#: rotation apart), slerp's ``sin(theta)`` is too small to divide by safely;
+#: normalised linear interpolation is then within ~1e-7 of the true arc.
+SLERP_LINEAR_DOT = 0.9995
+
+
+def quat_tuple(q: ArrayLike) -> Quat:
+    """One quaternion as a tuple of Python floats (no normalisation)."""
+    a = np.asarray(q, dtype=np.float64).reshape(4)
+    return (float(a[0]), float(a[1]), float(a[2]), float(a[3]))
 
 
 def quat_normalize(q: ArrayLike) -> FloatArray:
@@ -73,6 +88,39 @@ def quat_from_yaw(yaw_rad: float) -> FloatArray:
     return np.array([0.0, 0.0, math.sin(h), math.cos(h)])
 
 
+def quat_slerp(
+    a: Sequence[float] | FloatArray, b: Sequence[float] | FloatArray, u: float
+) -> Quat:
+    """The unit rotation ``u`` of the way from ``a`` (``u = 0``) to ``b`` (``u = 1``).
+
+    Spherical linear interpolation along the shorter arc (``b`` is negated when the
+    two lie in opposite hemispheres); inputs need not be unit length. One
+    quaternion each, in plain float arithmetic: simulators call it per sample.
+
+    Raises:
+        ValueError: a quaternion has (nearly) zero length.
+    """
+    p = [float(c) for c in a]
+    q = [float(c) for c in b]
+    na = math.sqrt(sum(c * c for c in p))
+    nb = math.sqrt(sum(c * c for c in q))
+    if na < 1e-12 or nb < 1e-12:
+        raise ValueError("quaternion has zero length")
+    dot = sum(x * y for x, y in zip(p, q, strict=True)) / (na * nb)
+    sign = 1.0
+    if dot < 0.0:
+        sign, dot = -1.0, -dot
+    if dot > SLERP_LINEAR_DOT:
+        wa, wb = 1.0 - u, u
+    else:
+        theta = math.acos(dot)
+        wa, wb = math.sin((1.0 - u) * theta), math.sin(u * theta)
+    wa, wb = wa / na, sign * wb / nb
+    m = [wa * x + wb * y for x, y in zip(p, q, strict=True)]
+    n = math.sqrt(sum(c * c for c in m))
+    return (m[0] / n, m[1] / n, m[2] / n, m[3] / n)
+
+
 def quat_to_matrix(q: ArrayLike) -> FloatArray:
     """Rotation matrices, shape ``(3, 3)`` or ``(N, 3, 3)``; ``q`` is normalised first."""
     u = quat_normalize(q)
@@ -115,6 +163,30 @@ def quat_rotate(q: ArrayLike, v: ArrayLike) -> FloatArray:
     """``v`` rotated by ``q``; broadcasts ``(4,)``/``(N, 4)`` against ``(3,)``/``(N, 3)``."""
     m = quat_to_matrix(q)
     return np.asarray(np.einsum("...ij,...j->...i", m, np.asarray(v, dtype=np.float64)))
+
+
+def quat_rotate_point(
+    q: Sequence[float] | FloatArray, v: Sequence[float] | FloatArray
+) -> tuple[float, float, float]:
+    """One vector ``v`` rotated by one quaternion ``q`` (normalised first), in plain
+    float arithmetic: the per-sample form of :func:`quat_rotate`.
+
+    Raises:
+        ValueError: ``q`` has (nearly) zero length.
+    """
+    qx, qy, qz, qw = (float(c) for c in q)
+    n = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    if n < 1e-12:
+        raise ValueError("quaternion has zero length")
+    qx, qy, qz, qw = qx / n, qy / n, qz / n, qw / n
+    vx, vy, vz = (float(c) for c in v)
+    # v' = v + w t + q x t with t = 2 q x v.
+    tx, ty, tz = 2.0 * (qy * vz - qz * vy), 2.0 * (qz * vx - qx * vz), 2.0 * (qx * vy - qy * vx)
+    return (
+        vx + qw * tx + qy * tz - qz * ty,
+        vy + qw * ty + qz * tx - qx * tz,
+        vz + qw * tz + qx * ty - qy * tx,
+    )
 
 
 def rot_z(yaw_rad: float) -> FloatArray:

@@ -25,11 +25,15 @@ from numpy.typing import ArrayLike, NDArray
 
 from laserturret.config.geometry import BodyConfig, PointingConfig
 from laserturret.geometry.frames import (
+    IDENTITY_QUAT,
+    Quat,
     quat_conjugate,
     quat_from_matrix,
     quat_normalize,
     quat_rotate,
+    quat_rotate_point,
     quat_to_matrix,
+    quat_tuple,
     rot_z,
 )
 from laserturret.geometry.planes import FLOOR, PARALLEL_EPS, Plane
@@ -127,7 +131,7 @@ class PointingModel:
     """IMU orientation -> pointing ray -> point on the floor or a wall."""
 
     body: BodyMeasures
-    mount_quat: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 1.0)
+    mount_quat: Quat = IDENTITY_QUAT
     arm_axis: tuple[float, float, float] = (1.0, 0.0, 0.0)
     yaw_origin_rad: float = 0.0
     max_range_m: float = 7.0
@@ -149,7 +153,7 @@ class PointingModel:
         axis = axis / np.linalg.norm(axis)
         return PointingModel(
             body=BodyMeasures.from_config(body),
-            mount_quat=(float(q[0]), float(q[1]), float(q[2]), float(q[3])),
+            mount_quat=quat_tuple(q),
             arm_axis=(float(axis[0]), float(axis[1]), float(axis[2])),
             yaw_origin_rad=pointing.yaw_origin_rad,
             max_range_m=pointing.max_range_m,
@@ -176,15 +180,7 @@ class PointingModel:
 
         Scalar arithmetic (this runs at the IMU rate); equals :meth:`rays` for one row.
         """
-        qx, qy, qz, qw = (float(c) for c in np.asarray(q_imu, dtype=np.float64))
-        qn = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
-        qx, qy, qz, qw = qx / qn, qy / qn, qz / qn, qw / qn
-        ax, ay, az = self._axis_sensor
-        # v' = v + w t + q x t with t = 2 q x v (rotation of v by a unit quaternion).
-        tx, ty, tz = 2.0 * (qy * az - qz * ay), 2.0 * (qz * ax - qx * az), 2.0 * (qx * ay - qy * ax)
-        dx = ax + qw * tx + qy * tz - qz * ty
-        dy = ay + qw * ty + qz * tx - qx * tz
-        dz = az + qw * tz + qx * ty - qy * tx
+        dx, dy, dz = quat_rotate_point(np.asarray(q_imu, dtype=np.float64), self._axis_sensor)
         c, s = self._yaw_cos_sin
         body = self.body
         length = body.arm_length_m

@@ -25,7 +25,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from laserturret.geometry.frames import Pose4, quat_from_yaw, quat_multiply
+from laserturret.geometry.frames import Pose4, Quat, quat_from_yaw, quat_multiply, quat_tuple
 from laserturret.geometry.pointing import BodyMeasures, PointingModel
 from laserturret.geometry.trajectories import infinity
 from laserturret.relloc.pairing import NS_PER_S, PairingBuffer, PairSet
@@ -175,14 +175,14 @@ class SimulatedParticipant:
             u = math.cos(mag) * u + math.sin(mag) * axis_dir
         return np.asarray(eye + dist * u, dtype=np.float64)
 
-    def orientation_at(self, t_s: float) -> tuple[float, float, float, float]:
+    def orientation_at(self, t_s: float) -> Quat:
         """The IMU orientation (x, y, z, w) at ``t_s`` seconds."""
         roll = _ROLL_AMPLITUDE_RAD * math.sin(self._roll_freq * 2.0 * math.pi * t_s)
         q_model = self._model.quat_pointing_at(self.aim_point(t_s), roll)
         q = quat_multiply(self._imu_yaw_q, q_model)
         if q[3] < 0.0:
             q = -q
-        return float(q[0]), float(q[1]), float(q[2]), float(q[3])
+        return quat_tuple(q)
 
     def orientations(self, t_s: ArrayLike) -> FloatArray:
         """``(N, 4)`` orientations at the times ``t_s``."""
@@ -214,11 +214,11 @@ def random_pose(rng: np.random.Generator, center_xy: tuple[float, float] = (1.5,
     heading (the IMU's yaw origin is arbitrary)."""
     r = rng.uniform(STAND_MIN_M, STAND_MAX_M)
     bearing = rng.uniform(-math.pi, math.pi)
-    user_b = np.array([center_xy[0] + r * math.cos(bearing), center_xy[1] + r * math.sin(bearing)])
     heading = rng.uniform(-math.pi, math.pi)  # the human x axis, seen in base_frame
-    c, s = math.cos(-heading), math.sin(-heading)
-    t = -np.array([c * user_b[0] - s * user_b[1], s * user_b[0] + c * user_b[1]])
-    return Pose4(float(t[0]), float(t[1]), 0.0, math.atan2(s, c))
+    user_in_base = Pose4(
+        center_xy[0] + r * math.cos(bearing), center_xy[1] + r * math.sin(bearing), 0.0, heading
+    )
+    return user_in_base.inverse()
 
 
 def simulate_run(

@@ -2,10 +2,10 @@
 
 The turret draws the trajectory at its rate, one SyncWrite per tick; every commanded
 dot is stamped when it goes to the bus. Every IMU sample becomes a pointing ray
-stamped at its arrival. Rays are paired with the dot commanded at (ray time - lag)
-and the solve runs in an executor, so the loop keeps ticking. The daemon's relloc
-states call :func:`run_relloc_session`; ``laserturret sim relloc`` runs it on the
-simulated devices.
+stamped at its arrival; a ray with no floor point is refused and counted. Rays are
+paired with the dot commanded at (ray time - lag) and the solve runs in an executor,
+so the loop keeps ticking. ``laserturret relloc demo`` runs it on the simulated
+devices; the daemon's relloc states are meant to call :func:`run_relloc_session`.
 """
 
 from __future__ import annotations
@@ -19,15 +19,15 @@ import numpy as np
 from laserturret.config.relloc import RellocConfig
 from laserturret.devices.imu import Imu
 from laserturret.devices.servo_bus import ServoBus
-from laserturret.geometry.pointing import PointingModel
+from laserturret.geometry.pointing import Miss, PointingModel
 from laserturret.geometry.trajectories import Trajectory
 from laserturret.geometry.turret import Turret
 from laserturret.relloc.pairing import NS_PER_S, PairingBuffer
 from laserturret.relloc.solver import RellocResult, submit_solve
 from laserturret.runtime.tick import Ticker, TickStats, monotonic_ns
 
-#: Rays keep coming this long after the last dot: a user who trails the dot by up to
-#: the maximum lag is still pointing at the last part of the shape.
+#: The last dot is held this long after the shape ends: a user who trails the dot is
+#: still pointing at its last part, and those rays pair with the held dot.
 TAIL_S = 0.5
 
 
@@ -72,21 +72,32 @@ async def run_relloc_session(
         nonlocal rays
         async for sample in imu.samples():
             ray = pointing.ray(sample.q_world_sensor)
-            buffer.push_ray(sample.stamp_ns, ray.origin, ray.direction)
+            if isinstance(pointing.intersect(ray), Miss):
+                # No floor point (above the horizon, out of range): whatever the user
+                # points at, it is not the dot on the floor.
+                buffer.push_ray(sample.stamp_ns, None, None)
+            else:
+                buffer.push_ray(sample.stamp_ns, ray.origin, ray.direction)
             rays += 1
 
     ticker = Ticker(trajectory.rate_hz)
     collector = asyncio.create_task(collect_rays())
+    held: int | None = None  # index of the last dot the bus accepted
+    end = n + round(TAIL_S * trajectory.rate_hz)
     try:
         async for tick in ticker.run():
             i = tick.index  # a skipped tick skips its point: the shape keeps its timing
-            if i >= n:
+            if i >= end:
                 break
             stamp = monotonic_ns()
-            if servos.command(float(pan[i]), float(tilt[i]), stamp).accepted:
+            if i >= n:
+                # Nothing new is commanded: the dot stays where the bus last put it.
+                if held is not None:
+                    buffer.push_dot(stamp, trajectory.points_base[held])
+            elif servos.command(float(pan[i]), float(tilt[i]), stamp).accepted:
                 buffer.push_dot(stamp, trajectory.points_base[i])
                 stamps[i], sent[i] = stamp, True
-        await asyncio.sleep(TAIL_S)
+                held = i
     finally:
         collector.cancel()
         with contextlib.suppress(asyncio.CancelledError):

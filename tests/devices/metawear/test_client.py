@@ -26,7 +26,8 @@ from laserturret.devices.imu import (
 from laserturret.devices.metawear import codec
 from laserturret.devices.metawear.client import MetaWearImu, create_imu
 from laserturret.errors import DeviceError, DeviceInitError, DeviceIOError, DeviceNotFoundError
-from laserturret.sim.metawear_board import MMRL_MODULES, MetaMotionR, ScriptedMotion, yaw_quat
+from laserturret.geometry.frames import quat_from_yaw
+from laserturret.sim.metawear_board import MMRL_MODULES, MetaMotionR, ScriptedMotion
 
 WAIT_S = 5.0
 """Upper bound for awaiting an event; passing tests take far less."""
@@ -274,6 +275,25 @@ async def test_reconnect_backs_off_while_board_is_out_of_range() -> None:
     await imu.close()
 
 
+async def test_reconnect_delay_grows_by_the_factor() -> None:
+    board, imu = make(reconnect_initial_s=0.04, reconnect_max_s=0.16, reconnect_factor=2.0)
+    await imu.start()
+    events = imu.link_events()
+    board.advertising = False
+    board.drop_link()
+    loop = asyncio.get_running_loop()
+    attempts = []
+    while len(attempts) < 5:
+        await wait_state(events, LinkState.CONNECTING)
+        attempts.append(loop.time())
+    await imu.close()
+    # Failures 1, 2, 3, 4 wait 0.08, 0.16 (capped), 0.16, 0.16 s before the next try.
+    # Lower bounds only: a busy machine makes gaps longer, never shorter.
+    gaps = [b - a for a, b in itertools.pairwise(attempts)]
+    for gap, delay in zip(gaps, [0.08, 0.16, 0.16, 0.16], strict=True):
+        assert gap >= 0.95 * delay
+
+
 async def test_clean_shutdown_leaves_the_board_idle() -> None:
     board, imu = make()
     await imu.start()
@@ -337,7 +357,7 @@ async def test_delayed_data_is_stamped_on_arrival() -> None:
 
 
 async def test_stream_left_running_by_a_crashed_session_is_ignored_then_cleared() -> None:
-    board = MetaMotionR(ScriptedMotion.still(yaw_quat(1.0)))
+    board = MetaMotionR(ScriptedMotion.still(quat_from_yaw(1.0)))
     board, crashed = make(board)
     await crashed.start()
     board.state.events.clear()  # an old host that never armed the disconnect event
