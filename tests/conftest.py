@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import os
 import threading
 import time
@@ -9,9 +10,18 @@ from collections.abc import Iterator
 
 import pytest
 
+from laserturret.runtime.loop import run
+
 #: Worker threads get this long to finish after a test before they count as leaked
 #: (an executor shutting down, a pty reader noticing its fd closed).
 LEAK_GRACE_S = 2.0
+
+
+@pytest.fixture(scope="session", autouse=True)
+def uvloop_process_state() -> None:
+    """uvloop opens one process-wide wake-up pipe with its first loop, kept for the
+    life of the process: make it before any per-test leak snapshot is taken."""
+    run(asyncio.sleep(0), "uvloop")
 
 
 def _open_fds() -> set[str]:

@@ -10,13 +10,6 @@ from laserturret.runtime.loop import run
 from laserturret.runtime.tick import Ticker
 
 
-@pytest.fixture(scope="module", autouse=True)
-def _uvloop_process_state() -> None:
-    # uvloop opens one process-wide wake-up pipe with its first loop; make it before
-    # the per-test leak check takes its snapshot.
-    run(asyncio.sleep(0), "uvloop")
-
-
 async def _tick_kind() -> tuple[str, int]:
     ticker = Ticker(500.0)
     n = len([t async for t in ticker.run(5)])

@@ -23,6 +23,7 @@ from laserturret.geometry.pointing import PointingModel
 from laserturret.geometry.trajectories import infinity_from_config
 from laserturret.geometry.turret import Turret, Unreachable
 from laserturret.relloc.participant import ParticipantParams
+from laserturret.runtime.loop import run
 from laserturret.runtime.relloc_session import run_relloc_session
 from laserturret.runtime.tick import monotonic_ns
 from laserturret.sim.relloc_scenario import RellocScenario, user_position_error_m
@@ -50,7 +51,7 @@ def _demo(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     settings = load_settings(args.config)
     params = ParticipantParams(lag_s=args.lag, noise_deg=args.noise_deg)
-    report = asyncio.run(_run(settings, params, args.seed))
+    report = run(_run(settings, params, args.seed), settings.loop.event_loop)
     if args.json:
         print(json.dumps(report))
     else:
