@@ -1,8 +1,9 @@
-"""The pty helper: raw bytes both ways, the link, non-blocking reads, clean close."""
+"""The pty helper: raw bytes both ways, the link, non-blocking reads, unplug, re-open."""
 
 from __future__ import annotations
 
 import asyncio
+import errno
 import os
 import select
 from pathlib import Path
@@ -35,6 +36,8 @@ def test_link_points_at_slave_and_is_removed(tmp_path: Path) -> None:
     link = tmp_path / "link"
     link.symlink_to("/nonexistent/stale")
     pty = Pty(link)
+    assert not link.exists()  # created unplugged
+    pty.open()
     assert os.readlink(link) == pty.slave_name
     pty.close()
     assert not link.exists() and not link.is_symlink()
@@ -45,7 +48,7 @@ def test_refuses_to_replace_a_regular_file(tmp_path: Path) -> None:
     f = tmp_path / "file"
     f.write_text("keep me")
     with pytest.raises(DeviceError, match="not a symlink"):
-        Pty(f)
+        Pty(f).open()
     assert f.read_text() == "keep me"
 
 
@@ -68,3 +71,51 @@ async def test_add_reader_delivers_on_the_loop() -> None:
                 assert await got.get() == b"\xff\xff\x01"
         finally:
             os.close(fd)
+
+
+def test_unplug_breaks_the_client_and_reopen_repoints_the_link(tmp_path: Path) -> None:
+    link = tmp_path / "link"
+    pty = Pty(link)
+    with pty:
+        fd = os.open(pty.path, os.O_RDWR | os.O_NOCTTY)
+    try:
+        assert not pty.is_open and not link.exists()
+        # The client's end is dead: a read sees EOF or EIO, never blocks.
+        try:
+            assert os.read(fd, 1) == b""
+        except OSError as err:
+            assert err.errno == errno.EIO
+        assert pty.read() == b""
+        assert pty.write(b"lost") == 0
+        assert pty.tx_dropped == 4  # kept across re-opens
+    finally:
+        os.close(fd)
+    with pty:
+        assert os.readlink(link) == pty.slave_name
+        fd = os.open(pty.path, os.O_RDWR | os.O_NOCTTY)
+        try:
+            assert pty.write(b"back") == 4
+            assert select.select([fd], [], [], 1.0)[0]
+            assert os.read(fd, 16) == b"back"
+        finally:
+            os.close(fd)
+    assert pty.tx_dropped == 4
+    with pytest.raises(DeviceError, match="not open"):
+        pty.master_fd  # noqa: B018
+
+
+async def test_reader_stops_on_close_and_comes_back_after_reopen() -> None:
+    got: asyncio.Queue[bytes] = asyncio.Queue()
+    loop = asyncio.get_running_loop()
+    pty = Pty()
+    for payload in (b"one", b"two"):
+        with pty:
+            pty.add_reader(loop, got.put_nowait)
+            fd = os.open(pty.path, os.O_RDWR | os.O_NOCTTY)
+            try:
+                os.write(fd, payload)
+                async with asyncio.timeout(2.0):
+                    assert await got.get() == payload
+            finally:
+                os.close(fd)
+    assert got.empty()

@@ -13,6 +13,7 @@ import sys
 
 from laserturret.cli import EXIT_OK, EXIT_USAGE
 from laserturret.config import load_settings
+from laserturret.errors import DeviceError
 from laserturret.sim.kobuki import KobukiSim, Pacing
 
 
@@ -29,7 +30,7 @@ def _run(args: argparse.Namespace) -> int:
     try:
         return asyncio.run(_serve(KobukiSim(settings.mobile_base.sim, link=args.link,
                                             pacing=Pacing.REALTIME)))
-    except FileExistsError as err:
+    except DeviceError as err:
         print(f"laserturret: {err}", file=sys.stderr)
         return EXIT_USAGE
 

@@ -60,7 +60,7 @@ from laserturret.devices.kobuki.driver import KobukiDriver
 from laserturret.devices.kobuki.odometry import TICK_TO_M, WHEELBASE_M
 from laserturret.devices.mobile_base import Clock, Pose2D
 from laserturret.log import get_logger
-from laserturret.sim._kobuki_pty import PtyPort
+from laserturret.sim.pty import Pty
 from laserturret.sim.world import World
 
 #: A real Kobuki streams one feedback packet every 20 ms from power-on.
@@ -148,7 +148,7 @@ class KobukiSim:
         self._pacing = pacing
         self._firmware = firmware
         self.world = World.from_config(cfg.world)
-        self._pty = PtyPort(link)
+        self._pty = Pty(link)
         self._finder = PacketFinder()
         self._task: asyncio.Task[None] | None = None
         self._answered = asyncio.Event()
@@ -187,7 +187,7 @@ class KobukiSim:
         """Open the pty and start streaming.
 
         Raises:
-            FileExistsError: the link path exists and is not a symlink.
+            DeviceError: the link path exists and is not a symlink.
         """
         self._plug()
         self._task = asyncio.get_running_loop().create_task(self._run(), name="kobuki-sim")
@@ -201,18 +201,12 @@ class KobukiSim:
             with contextlib.suppress(asyncio.CancelledError):
                 await self._task
             self._task = None
-        self._unplug_fds()
-        self._pty.close(remove_link=True)
+        self._pty.close()
 
     def _plug(self) -> None:
         self._pty.open()
         self._finder = PacketFinder()
-        asyncio.get_running_loop().add_reader(self._pty.master_fd, self._on_readable)
-
-    def _unplug_fds(self) -> None:
-        if self._pty.is_open:
-            asyncio.get_running_loop().remove_reader(self._pty.master_fd)
-            self._pty.close()
+        self._pty.add_reader(asyncio.get_running_loop(), self._on_bytes)
 
     # --- fault hooks -------------------------------------------------------------------
 
@@ -225,8 +219,8 @@ class KobukiSim:
         self._drop += n
 
     def unplug(self) -> None:
-        """Pull the USB cable: the pty disappears, the robot keeps its last command."""
-        self._unplug_fds()
+        """Pull the USB cable: pty and link disappear, the robot keeps its last command."""
+        self._pty.close()
         self._log.info("kobuki sim unplugged")
 
     def replug(self) -> None:
@@ -253,10 +247,7 @@ class KobukiSim:
 
     # --- command side ------------------------------------------------------------------
 
-    def _on_readable(self) -> None:
-        data = self._pty.read()
-        if not data:
-            return
+    def _on_bytes(self, data: bytes) -> None:
         for payload in self._finder.feed(data):
             decoded = decode_commands(payload)
             for cmd in decoded.items:

@@ -1,22 +1,25 @@
-"""A pseudo-terminal for byte-level device simulators (reference section 10).
+"""The simulated serial adapter every byte-level simulator sits behind (reference section 10).
 
-The simulator owns the master side; clients (pyserial, the vendor SDK, a terminal tool)
-open the slave side by its path, or by a stable symlink (``link``) that survives
-unplug/replug of the simulated adapter.
+A :class:`Pty` is the device side of a serial port: the simulator owns the master end;
+clients (pyserial, the vendor SDK, a terminal tool, the official Kobuki driver) open
+the slave end by its path, or by a stable symlink (``link``). :meth:`Pty.close` and
+:meth:`Pty.open` unplug and re-plug the adapter: the pair disappears (clients get I/O
+errors) and a new one comes up behind the same link, as udev removes and re-creates
+``/dev/ttyUSB*`` links when a USB adapter goes and comes back.
 
 Three rules learnt the hard way:
 
 * The slave is put in raw mode at once: in cooked mode the line discipline eats or
   rewrites binary bytes (0x03 became INTR and echoed "^C"; CR/LF and XON/XOFF too).
-* The simulator keeps its own slave fd open for its whole life: once every slave fd is
+* The simulator keeps its own slave fd open while plugged: once every slave fd is
   closed, reading the master fails with EIO.
-* The master is non-blocking and is served from the event loop (``add_reader``), never
-  read with a blocking call. A blocking read or write on the master deadlocks as soon as
-  the client blocks too, for example a vendor SDK that busy-waits for a reply on the
-  same thread as the simulator: run blocking clients in a worker thread, or run the
-  simulator's loop in its own thread (see :class:`~laserturret.sim.servo_bus.SimServoBus`).
-  Writes that do not fit in the pty buffer are dropped and counted, like bytes on a
-  bus nobody reads.
+* The master is non-blocking and is served from the event loop (:meth:`Pty.add_reader`),
+  never read with a blocking call. A blocking read or write on the master deadlocks as
+  soon as the client blocks too, for example a vendor SDK that busy-waits for a reply
+  on the same thread as the simulator: run blocking clients in a worker thread, or run
+  the simulator's loop in its own thread (see
+  :class:`~laserturret.sim.servo_bus.ThreadedSimServoBus`). Writes that do not fit in
+  the pty buffer are dropped and counted, like bytes on a bus nobody reads.
 """
 
 from __future__ import annotations
@@ -37,53 +40,83 @@ READ_CHUNK = 4096
 
 
 class Pty:
-    """An open pseudo-terminal pair with an optional symlink to the slave.
+    """A re-openable pseudo-terminal pair with an optional symlink to the slave.
+
+    Created unplugged; :meth:`open` plugs it in (also on entering a ``with`` block),
+    :meth:`close` unplugs it, and it can be opened again.
 
     Args:
-        link: path of a symlink to create pointing at the slave (replaced if it is a
-            stale symlink; an existing regular file there is an error).
+        link: path of a symlink to point at the slave while open (a stale symlink there
+            is replaced; an existing regular file is an error, never overwritten).
     """
 
     def __init__(self, link: str | os.PathLike[str] | None = None) -> None:
-        self.master_fd, self.slave_fd = os.openpty()
-        try:
-            tty.setraw(self.slave_fd)
-            os.set_blocking(self.master_fd, False)
-            self.slave_name = os.ttyname(self.slave_fd)
-            self.link = Path(link) if link is not None else None
-            if self.link is not None:
-                self._make_link(self.link)
-        except BaseException:
-            os.close(self.master_fd)
-            os.close(self.slave_fd)
-            raise
+        self.link = Path(link) if link is not None else None
+        #: Bytes :meth:`write` could not deliver, over every open/close cycle.
         self.tx_dropped = 0
+        self._fds: tuple[int, int] | None = None
+        self._slave_name = ""
         self._loop: asyncio.AbstractEventLoop | None = None
-        self._closed = False
 
-    def _make_link(self, link: Path) -> None:
-        if link.exists() and not link.is_symlink():
-            raise DeviceError(f"{link} exists and is not a symlink; refusing to replace it")
-        tmp = link.with_name(f".{link.name}.{os.getpid()}.tmp")
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
-        os.symlink(self.slave_name, tmp)
-        os.replace(tmp, link)
+    @property
+    def is_open(self) -> bool:
+        """True between :meth:`open` and :meth:`close` (the adapter is plugged in)."""
+        return self._fds is not None
+
+    @property
+    def master_fd(self) -> int:
+        """The simulator's end (non-blocking)."""
+        if self._fds is None:
+            raise DeviceError("pty is not open")
+        return self._fds[0]
+
+    @property
+    def slave_name(self) -> str:
+        """The slave device (``/dev/pts/N``) of the current pair."""
+        if self._fds is None:
+            raise DeviceError("pty is not open")
+        return self._slave_name
 
     @property
     def path(self) -> str:
         """What a client opens: the symlink if there is one, else the slave device."""
         return str(self.link) if self.link is not None else self.slave_name
 
-    @property
-    def closed(self) -> bool:
-        """Whether :meth:`close` has run."""
-        return self._closed
+    def open(self) -> None:
+        """Create a new pair (raw slave, non-blocking master) and point the link at it.
+
+        Raises:
+            DeviceError: ``link`` exists and is not a symlink.
+        """
+        if self._fds is not None:
+            return
+        if self.link is not None and self.link.exists() and not self.link.is_symlink():
+            raise DeviceError(f"{self.link} exists and is not a symlink; refusing to replace it")
+        master, slave = os.openpty()
+        try:
+            tty.setraw(slave)
+            os.set_blocking(master, False)
+            name = os.ttyname(slave)
+            if self.link is not None:
+                # Atomic re-point: a client never sees a half-made link.
+                tmp = self.link.with_name(f".{self.link.name}.{os.getpid()}.tmp")
+                with contextlib.suppress(FileNotFoundError):
+                    tmp.unlink()
+                os.symlink(name, tmp)
+                os.replace(tmp, self.link)
+        except BaseException:
+            os.close(master)
+            os.close(slave)
+            raise
+        self._fds = (master, slave)
+        self._slave_name = name
 
     def read(self) -> bytes:
-        """Bytes the client wrote, without blocking (``b""`` if none)."""
+        """Bytes the client wrote, without blocking (``b""`` if none or unplugged)."""
+        if self._fds is None:
+            return b""
         try:
-            return os.read(self.master_fd, READ_CHUNK)
+            return os.read(self._fds[0], READ_CHUNK)
         except BlockingIOError:
             return b""
         except OSError as err:
@@ -92,12 +125,15 @@ class Pty:
             raise
 
     def write(self, data: bytes) -> int:
-        """Send bytes to the client without blocking; what does not fit is dropped."""
-        if self._closed:
+        """Send bytes to the client without blocking; what does not fit is dropped.
+
+        Returns the number of bytes accepted (0 while unplugged).
+        """
+        if self._fds is None:
             self.tx_dropped += len(data)
             return 0
         try:
-            n = os.write(self.master_fd, data)
+            n = os.write(self._fds[0], data)
         except BlockingIOError:
             n = 0
         self.tx_dropped += len(data) - n
@@ -105,36 +141,45 @@ class Pty:
 
     def add_reader(self, loop: asyncio.AbstractEventLoop,
                    on_bytes: Callable[[bytes], None]) -> None:
-        """Call ``on_bytes`` on ``loop`` whenever the client has written something."""
+        """Call ``on_bytes`` on ``loop`` whenever the client has written something.
+
+        Lasts until :meth:`remove_reader` or :meth:`close`; after a re-open, add it again.
+        """
 
         def _ready() -> None:
             data = self.read()
             if data:
                 on_bytes(data)
 
+        self.remove_reader()
         loop.add_reader(self.master_fd, _ready)
         self._loop = loop
 
     def remove_reader(self) -> None:
         """Stop the callback installed by :meth:`add_reader`."""
-        if self._loop is not None:
-            self._loop.remove_reader(self.master_fd)
-            self._loop = None
+        if self._loop is not None and self._fds is not None:
+            self._loop.remove_reader(self._fds[0])
+        self._loop = None
 
     def close(self) -> None:
-        """Remove the symlink (if still ours), stop reading, close both fds."""
-        if self._closed:
+        """Unplug: stop reading, remove the link (if still ours), close both fds.
+
+        Clients then get EIO or EOF. Idempotent.
+        """
+        if self._fds is None:
             return
-        self._closed = True
         self.remove_reader()
         if self.link is not None and self.link.is_symlink():
             with contextlib.suppress(OSError):
-                if os.readlink(self.link) == self.slave_name:
+                if os.readlink(self.link) == self._slave_name:
                     self.link.unlink()
-        os.close(self.slave_fd)
-        os.close(self.master_fd)
+        master, slave = self._fds
+        self._fds = None
+        os.close(slave)
+        os.close(master)
 
     def __enter__(self) -> Pty:
+        self.open()
         return self
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,

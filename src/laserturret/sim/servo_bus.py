@@ -338,13 +338,12 @@ class SimServoBus:
         if baud_bps is not None:
             for s in self.servos:
                 s.poke("baud_rate", profile.baud_register(baud_bps))
-        self.link = Path(link) if link is not None else None
         self.faults = faults if faults is not None else Faults()
         self.wire_timing = wire_timing
         self.sync_history: deque[tuple[int, dict[int, int]]] = deque(maxlen=HISTORY_LENGTH)
         self._clock_ns = clock_ns
         self._finder = PacketFinder(profile.protocol, "instruction")
-        self._pty: Pty | None = None
+        self._pty = Pty(link)
         self._loop: asyncio.AbstractEventLoop | None = None
         self._gap_timer: asyncio.TimerHandle | None = None
         self._reply_handles: set[asyncio.TimerHandle] = set()
@@ -352,23 +351,18 @@ class SimServoBus:
         self._replies = 0
         self._sync_writes = 0
         self._unsupported = 0
-        self._tx_dropped = 0
 
     # --- life cycle ----------------------------------------------------------------
 
     @property
     def path(self) -> str:
-        """What a client opens (the link if set)."""
-        if self._pty is not None:
-            return self._pty.path
-        if self.link is not None:
-            return str(self.link)
-        raise RuntimeError("simulated bus not started")
+        """What a client opens (the link if set; else the pty, only while plugged)."""
+        return self._pty.path
 
     @property
     def plugged(self) -> bool:
         """Whether the simulated adapter is present."""
-        return self._pty is not None
+        return self._pty.is_open
 
     async def start(self) -> None:
         """Create the pty (and link) and start answering."""
@@ -379,7 +373,7 @@ class SimServoBus:
 
     def _plug(self) -> None:
         assert self._loop is not None
-        self._pty = Pty(self.link)
+        self._pty.open()
         self._pty.add_reader(self._loop, self._on_bytes)
 
     def _unplug(self) -> None:
@@ -390,10 +384,7 @@ class SimServoBus:
             self._gap_timer.cancel()
             self._gap_timer = None
         self._finder.flush()
-        if self._pty is not None:
-            self._tx_dropped += self._pty.tx_dropped
-            self._pty.close()
-            self._pty = None
+        self._pty.close()
 
     async def unplug(self) -> None:
         """Remove the adapter: the pty and its link vanish, clients get I/O errors."""
@@ -402,7 +393,7 @@ class SimServoBus:
 
     async def replug(self) -> None:
         """Bring the adapter back at the same link path (servo state is kept)."""
-        if self._pty is None:
+        if not self._pty.is_open:
             self._plug()
             _log().info("sim servo bus replugged", path=self.path)
 
@@ -420,9 +411,8 @@ class SimServoBus:
     def stats(self) -> SimStats:
         """Counters so far."""
         f = self._finder
-        tx_dropped = self._tx_dropped + (self._pty.tx_dropped if self._pty else 0)
         return SimStats(f.packets, self._replies, self._sync_writes, f.junk_bytes,
-                        f.bad_checksum, f.truncated, self._unsupported, tx_dropped)
+                        f.bad_checksum, f.truncated, self._unsupported, self._pty.tx_dropped)
 
     def servo(self, dxl_id: int) -> SimServo:
         """The servo that currently has ``dxl_id``."""
@@ -579,7 +569,7 @@ class SimServoBus:
         self._reply_handles.add(handle)
 
     def _send(self, frame: bytes) -> None:
-        if self._pty is not None:
+        if self._pty.is_open:
             self._pty.write(frame)
             self._replies += 1
 
