@@ -18,7 +18,7 @@ from laserturret.devices.kobuki.driver import (
     velocity_to_base_control,
 )
 from laserturret.devices.kobuki.odometry import WHEELBASE_M, KobukiOdometry
-from laserturret.devices.mobile_base import BaseSound, Bumper, Cliff, MobileBase
+from laserturret.devices.mobile_base import BaseSound, Bumper, Cliff, MobileBase, WheelDrop
 from laserturret.errors import (
     DeviceInitError,
     DeviceIOError,
@@ -220,6 +220,24 @@ async def test_cliff_stops_and_cannot_be_cleared_over_the_drop(make_rig: RigFact
     assert d.safety.latched
 
 
+async def test_wheel_drop_stops_and_cannot_be_cleared(make_rig: RigFactory) -> None:
+    # A hole beside the path: the right wheel falls in, no cliff sensor passes over it.
+    rig = await make_rig(drops=((0.5, -0.14, 0.6, -0.11),))
+    d = rig.driver
+    with pytest.raises(SafetyError, match="latch"):
+        for _ in range(1000):
+            d.command_velocity(0.14, 0.0)
+            await d.next_odometry()
+    assert d.safety.latched
+    assert d.safety.wheel_drop == WheelDrop.RIGHT and not d.safety.cliff
+    await rig.packets(1)
+    assert rig.sim.command == STOP
+    with pytest.raises(SafetyError, match="cannot clear"):
+        d.clear_safety()
+    await rig.packets(10)
+    assert rig.sim.command == STOP and d.safety.latched
+
+
 async def test_watchdog_stops_a_stale_command(make_rig: RigFactory) -> None:
     rig = await make_rig()
     d = rig.driver
@@ -324,13 +342,15 @@ async def test_lost_port_stops_and_reconnects(make_rig: RigFactory) -> None:
 
 
 async def test_feedback_timeout_stops_and_recovers(make_rig: RigFactory) -> None:
-    rig = await make_rig()
+    # A long watchdog: the stop must come from the feedback timeout, not the watchdog.
+    rig = await make_rig(watchdog_s=5.0)
     d = rig.driver
     d.command_velocity(0.1, 0.0)
     await rig.packets(2)
     rig.sim.drop_packets(40)  # 0.8 s of silence at the idle 50 Hz rate
     await until(lambda: d.state is LinkState.RECONNECTING)
     assert rig.sim.command == STOP
+    assert d.watchdog_stops == 0
     await until(lambda: d.state is LinkState.RUNNING)
     await rig.packets(2)
     assert rig.sim.command == STOP
@@ -341,6 +361,7 @@ async def test_next_odometry_fails_when_link_is_lost(make_rig: RigFactory) -> No
     waiter = asyncio.ensure_future(rig.driver.next_odometry())
     rig.sim.drop_packets(1000)
     rig.sim.unplug()
-    with pytest.raises((DeviceIOError, TimeoutError)):
+    # The waiter learns of the loss; it does not just run into its own timeout.
+    with pytest.raises(DeviceIOError, match="link lost"):
         await waiter
     rig.sim.replug()
