@@ -75,7 +75,7 @@ RX_GAP_S = 0.020
 BITS_PER_BYTE = 10
 # Return Delay Time is in units of 2 us (reference section 6).
 RETURN_DELAY_UNIT_S = 2e-6
-# Sync writes remembered for tests and the benchmark (a minute at 50 Hz).
+# SyncWrites remembered (stamp, value sent per ID) for tests (a minute at 50 Hz).
 HISTORY_LENGTH = 3000
 # Plausible constant readings of an idle servo on a 12 V supply.
 SIM_VOLTAGE_DV = 120
@@ -493,12 +493,13 @@ class SimServoBus:
             elif inst == Inst.SYNC_WRITE:
                 address, _, chunks = parse_sync_write(self.profile.protocol, pkt.params)
                 self._sync_writes += 1
-                goals: dict[int, int] = {}
+                # What each ID was sent, accepted or not: tests check the wire.
+                sent: dict[int, int] = {}
                 for dxl_id, data in chunks.items():
+                    sent[dxl_id] = int.from_bytes(data, "little")
                     for s in self._targets(dxl_id):
                         s.write(address, data)
-                        goals[dxl_id] = s.goal_ticks
-                self.sync_history.append((self._clock_ns(), goals))
+                self.sync_history.append((self._clock_ns(), sent))
             elif inst == Inst.BULK_READ and self.profile.has_bulk_read:
                 for dxl_id, address, length in parse_bulk_read(self.profile.protocol,
                                                                pkt.params):

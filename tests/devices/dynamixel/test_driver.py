@@ -117,6 +117,19 @@ async def test_soft_limits_clamp_and_never_send_outside(
     assert not bad.accepted
     st = bus.status()
     assert (st.clamped, st.rejected) == (1, 1)
+    # A sweep far past both limits: every goal on the wire lies inside them.
+    sweep = [math.radians(a) for a in range(-400, 401, 50)]
+    for k, angle in enumerate(sweep):
+        bus.command(angle, -angle, time.monotonic_ns())
+        await wait_for(lambda k=k: bus.status().sent == k + 2, poll_s=0.0005)
+    await wait_for(lambda: sim.stats().sync_writes == len(sweep) + 1)
+    for _, goals in sim.sync_history:
+        for cal in bus.joints:
+            lo, hi = cal.limit_ticks
+            assert lo <= goals[cal.dxl_id] <= hi
+    assert bus.status().clamped == 1 + sum(
+        1 for a in sweep if not (bus.pan.min_rad <= a <= bus.pan.max_rad
+                                 and bus.tilt.min_rad <= -a <= bus.tilt.max_rad))
 
 
 async def test_model_mismatch_is_a_clear_error(tmp_path: Path) -> None:
