@@ -251,3 +251,24 @@ async def test_bus_faults_during_streaming_are_counted_not_fatal(tmp_path: Path)
             await wait_for(lambda: sim.servo(1).goal_ticks == bus.pan.to_ticks(0.5))
         finally:
             await bus.close()
+
+
+async def test_torque_goes_off_when_shutdown_trips_over_malformed_replies(
+        tmp_path: Path) -> None:
+    async with SimServoBus(MX64_P2, link=tmp_path / "tty") as sim:
+        bus = DynamixelServoBus(config("mx64-p2"), port=sim.path)
+        await bus.start()
+        assert bus.command(0.3, 0.4, time.monotonic_ns()).accepted
+        await wait_for(lambda: bus.status().sent == 1)
+        ph = bus._ph
+
+        def short_reply(*_: object) -> object:
+            # What the SDK does when it indexes into a reply it did not length-check.
+            raise IndexError("list index out of range")
+
+        ph.readTxRx = short_reply
+        await bus.close()  # never raises for bus errors
+        assert bus.state is BusState.CLOSED
+        assert bus._thread is not None and not bus._thread.is_alive()
+        for cal in bus.joints:
+            assert not sim.servo(cal.dxl_id).torque_enabled

@@ -93,6 +93,8 @@ SUMMARY_PERIOD_S = 1.0
 SERIAL_POLL_WAIT_S = 0.001
 # What pyserial and termios raise when the adapter has gone (tcflush gives termios.error).
 _PORT_ERRORS = (OSError, termios.error, serial.SerialException)
+# What the SDK raises when it indexes into a stale or short reply it did not length-check.
+_MALFORMED_REPLY = (IndexError, ValueError)
 # Status Return Level used while streaming: reads answered, writes never.
 STREAMING_STATUS_RETURN_LEVEL = 1
 
@@ -294,8 +296,9 @@ class DynamixelServoBus:
                 await self._submit(self._shutdown)
         except (DeviceError, TimeoutError) as err:
             _log().warning("servo shutdown incomplete", error=str(err))
-        await self._stop_thread()
-        self._set_state(BusState.CLOSED)
+        finally:
+            await self._stop_thread()
+            self._set_state(BusState.CLOSED)
 
     async def __aenter__(self) -> DynamixelServoBus:
         await self.start()
@@ -362,7 +365,7 @@ class DynamixelServoBus:
                 self._summary()
         except (*_PORT_ERRORS, DeviceIOError) as err:
             self._lost(err)
-        except (IndexError, ValueError) as err:
+        except _MALFORMED_REPLY as err:
             # A malformed reply the SDK tripped over: count it, keep streaming.
             self._health_failures += 1
             self._last_error = f"malformed reply: {type(err).__name__}: {err}"
@@ -526,9 +529,8 @@ class DynamixelServoBus:
         self._open()
         try:
             self._configure_all()
-        except (IndexError, ValueError) as err:
-            # The SDK indexes into replies it did not length-check (a stale or short
-            # status packet): a bus fault, not a bug here.
+        except _MALFORMED_REPLY as err:
+            # A stale or short status packet the SDK tripped over: a bus fault, not a bug.
             self._torque_off_best_effort()
             raise DeviceInitError(f"servo bus on {self.port_name}: malformed reply during "
                                   f"start-up ({type(err).__name__}: {err})") from err
@@ -625,39 +627,53 @@ class DynamixelServoBus:
         return out
 
     def _shutdown(self) -> None:
-        """Park both joints, then torque off; skipped if the port is down."""
+        """Park both joints, then torque off; skipped if the port is down.
+
+        Torque goes off even when parking failed (a lost port, a malformed reply).
+        """
         if self._port is None or self._group is None:
             _log().warning("servo port down at shutdown: cannot park or release torque")
             return
-        p = self.profile
-        size = p.goal_position.size
         try:
-            park = {cal.dxl_id: cal.to_ticks(cal.clamp(cal.park_rad)) for cal in self.joints}
-            for dxl_id, ticks in park.items():
-                self._group.changeParam(dxl_id, list(ticks.to_bytes(size, "little")))
-            self._group.txPacket()
-            deadline = time.monotonic() + PARK_TIMEOUT_S
-            while time.monotonic() < deadline:
-                near = True
-                for cal in self.joints:
-                    data, result, _ = self._ph.readTxRx(
-                        self._port, cal.dxl_id, p.present_position.address,
-                        p.present_position.size)
-                    here = int.from_bytes(bytes(data), "little") if data else None
-                    if result != sdk.COMM_SUCCESS or here is None or \
-                            abs(here - park[cal.dxl_id]) > PARK_TOLERANCE_TICKS:
-                        near = False
-                if near:
-                    break
-                time.sleep(PARK_POLL_S)
-            torque = p.reg("torque_enable")
+            try:
+                self._park()
+            except (*_PORT_ERRORS, *_MALFORMED_REPLY) as err:
+                _log().warning("servo park failed; turning torque off where they are",
+                               error=f"{type(err).__name__}: {err}")
+            torque = self.profile.reg("torque_enable")
             for cal in self.joints:
                 self._ph.write1ByteTxOnly(self._port, cal.dxl_id, torque.address, 0)
             for cal in self.joints:
                 if self._read(cal, torque) != 0:
                     _log().warning("torque still on after shutdown", joint=cal.name)
-            _log().info("servos parked, torque off", park_ticks=park)
-        except _PORT_ERRORS as err:
-            _log().warning("servo shutdown failed", error=str(err))
+            _log().info("servos torque off")
+        except (*_PORT_ERRORS, *_MALFORMED_REPLY) as err:
+            _log().warning("servo shutdown failed", error=f"{type(err).__name__}: {err}")
         finally:
             self._close_port()
+
+    def _park(self) -> None:
+        """SyncWrite the park pose and wait (at most PARK_TIMEOUT_S) until reached."""
+        p = self.profile
+        size = p.goal_position.size
+        park = {cal.dxl_id: cal.to_ticks(cal.clamp(cal.park_rad)) for cal in self.joints}
+        for dxl_id, ticks in park.items():
+            self._group.changeParam(dxl_id, list(ticks.to_bytes(size, "little")))
+        self._group.txPacket()
+        deadline = time.monotonic() + PARK_TIMEOUT_S
+        while time.monotonic() < deadline:
+            near = True
+            for cal in self.joints:
+                data, result, _ = self._ph.readTxRx(
+                    self._port, cal.dxl_id, p.present_position.address,
+                    p.present_position.size)
+                here = int.from_bytes(bytes(data), "little") if data else None
+                if result != sdk.COMM_SUCCESS or here is None or \
+                        abs(here - park[cal.dxl_id]) > PARK_TOLERANCE_TICKS:
+                    near = False
+            if near:
+                _log().info("servos parked", park_ticks=park)
+                return
+            time.sleep(PARK_POLL_S)
+        _log().warning("servos not parked in time", park_ticks=park,
+                       timeout_s=PARK_TIMEOUT_S)
