@@ -272,3 +272,27 @@ async def test_torque_goes_off_when_shutdown_trips_over_malformed_replies(
         assert bus._thread is not None and not bus._thread.is_alive()
         for cal in bus.joints:
             assert not sim.servo(cal.dxl_id).torque_enabled
+
+
+def test_reopen_backoff_doubles_up_to_the_cap(monkeypatch: pytest.MonkeyPatch) -> None:
+    bus = DynamixelServoBus(config("mx64-p2"), port="/nonexistent/ttyDXL")
+    waits: list[float] = []
+
+    class Stop:
+        def is_set(self) -> bool:
+            return False
+
+        def wait(self, timeout_s: float) -> bool:
+            waits.append(timeout_s)
+            return False
+
+    def startup() -> None:
+        if len(waits) < 8:
+            raise DeviceNotFoundError("adapter still gone")
+
+    monkeypatch.setattr(bus, "_stop", Stop())
+    monkeypatch.setattr(bus, "_startup", startup)
+    bus._reconnect()
+    assert waits == [0.1, 0.2, 0.4, 0.8, 1.6, 2.0, 2.0, 2.0]
+    assert bus.state is BusState.STREAMING and bus.status().reconnects == 1
+    assert "adapter still gone" in (bus.status().last_error or "")

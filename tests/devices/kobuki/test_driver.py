@@ -341,6 +341,28 @@ async def test_lost_port_stops_and_reconnects(make_rig: RigFactory) -> None:
     assert rig.sim.command == BaseControl(50, 0)
 
 
+async def test_reconnect_backoff_doubles_up_to_the_cap(monkeypatch: pytest.MonkeyPatch) -> None:
+    d = KobukiDriver(MobileBaseConfig(), "/nonexistent/ttyKOBUKI")
+    delays: list[float] = []
+    real_sleep = asyncio.sleep
+
+    async def sleep(delay_s: float) -> None:
+        delays.append(delay_s)
+        await real_sleep(0)
+
+    async def still_gone() -> None:
+        if len(delays) < 7:
+            raise DeviceNotFoundError("still gone")
+
+    monkeypatch.setattr(d, "_open", still_gone)
+    monkeypatch.setattr(asyncio, "sleep", sleep)
+    await d._reconnect()
+    monkeypatch.undo()
+    assert delays == [0.1, 0.2, 0.4, 0.8, 1.6, 2.0, 2.0]
+    assert d.state is LinkState.RUNNING and d.reconnects == 1
+    await d.close()
+
+
 async def test_feedback_timeout_stops_and_recovers(make_rig: RigFactory) -> None:
     # A long watchdog: the stop must come from the feedback timeout, not the watchdog.
     rig = await make_rig(watchdog_s=5.0)
