@@ -11,8 +11,6 @@ import asyncio
 import dataclasses
 import signal
 
-from structlog.typing import FilteringBoundLogger
-
 from laserturret.cli import EXIT_NO_ANSWER, EXIT_OK
 from laserturret.config import load_settings
 from laserturret.devices.dynamixel.profiles import PROFILES, get_profile
@@ -23,10 +21,8 @@ from laserturret.sim.servo_bus import SimServoBus
 DEFAULT_LINK = "/tmp/laserturret-servos"
 
 
-def _log() -> FilteringBoundLogger:
-    # Looked up at each use: get_logger() binds to the logging configuration of the
-    # moment, and modules are imported before the CLI configures logging.
-    return get_logger("cli.sim_servos")
+# Lazy: it follows the logging configuration current when it logs.
+_LOG = get_logger("cli.sim_servos")
 
 
 def register_sim(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -50,7 +46,7 @@ def _run(args: argparse.Namespace) -> int:
         bus = SimServoBus(profile, ids=ids, link=args.link, baud_bps=baud)
         return asyncio.run(_serve(bus, baud))
     except DeviceError as err:
-        _log().error("sim servo bus failed", error=str(err))
+        _LOG.error("sim servo bus failed", error=str(err))
         return EXIT_NO_ANSWER
 
 
@@ -69,5 +65,5 @@ async def _serve(bus: SimServoBus, baud: int) -> int:
         await bus.close()
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.remove_signal_handler(sig)
-    _log().info("sim servo bus stopped", **dataclasses.asdict(bus.stats()))
+    _LOG.info("sim servo bus stopped", **dataclasses.asdict(bus.stats()))
     return EXIT_OK

@@ -63,6 +63,9 @@ from laserturret.log import get_logger
 from laserturret.sim.pty import Pty
 from laserturret.sim.world import World
 
+# Lazy: it follows the logging configuration current when it logs.
+_LOG = get_logger("sim.kobuki")
+
 #: A real Kobuki streams one feedback packet every 20 ms from power-on.
 FEEDBACK_PERIOD_S = 0.020
 FEEDBACK_PERIOD_NS = 20_000_000
@@ -143,8 +146,6 @@ class KobukiSim:
     ) -> None:
         cfg = config if config is not None else KobukiSimConfig()
         self._cfg = cfg
-        # Bound per instance: module import may precede configure_logging().
-        self._log = get_logger("sim.kobuki")
         self._pacing = pacing
         self._firmware = firmware
         self.world = World.from_config(cfg.world)
@@ -191,8 +192,8 @@ class KobukiSim:
         """
         self._plug()
         self._task = asyncio.get_running_loop().create_task(self._run(), name="kobuki-sim")
-        self._log.info("kobuki sim started", path=self.path, pacing=self._pacing.value,
-                       firmware=".".join(map(str, self._firmware)))
+        _LOG.info("kobuki sim started", path=self.path, pacing=self._pacing.value,
+                  firmware=".".join(map(str, self._firmware)))
 
     async def close(self) -> None:
         """Stop streaming and remove the pty (and its symlink)."""
@@ -221,13 +222,13 @@ class KobukiSim:
     def unplug(self) -> None:
         """Pull the USB cable: pty and link disappear, the robot keeps its last command."""
         self._pty.close()
-        self._log.info("kobuki sim unplugged")
+        _LOG.info("kobuki sim unplugged")
 
     def replug(self) -> None:
         """Plug the cable back in: a new pty (the symlink follows it)."""
         if not self._pty.is_open:
             self._plug()
-            self._log.info("kobuki sim plugged in", path=self.path)
+            _LOG.info("kobuki sim plugged in", path=self.path)
 
     # --- ground truth ------------------------------------------------------------------
 

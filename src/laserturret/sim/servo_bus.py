@@ -36,8 +36,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from structlog.typing import FilteringBoundLogger
-
 from laserturret.config.servos import ServosConfig
 from laserturret.devices.dynamixel.codec import (
     BROADCAST_ID,
@@ -61,11 +59,8 @@ from laserturret.errors import FramingError
 from laserturret.log import get_logger
 from laserturret.sim.pty import Pty
 
-
-def _log() -> FilteringBoundLogger:
-    # Looked up at each use: get_logger() binds to the logging configuration of the
-    # moment, and modules are imported before the CLI configures logging.
-    return get_logger("sim.servo_bus")
+# Lazy: it follows the logging configuration current when it logs.
+_LOG = get_logger("sim.servo_bus")
 
 
 # A partial packet left this long without more bytes is dropped as truncated; a real
@@ -368,8 +363,8 @@ class SimServoBus:
         """Create the pty (and link) and start answering."""
         self._loop = asyncio.get_running_loop()
         self._plug()
-        _log().info("sim servo bus up", path=self.path, profile=self.profile.key,
-                    ids=[s.dxl_id for s in self.servos])
+        _LOG.info("sim servo bus up", path=self.path, profile=self.profile.key,
+                  ids=[s.dxl_id for s in self.servos])
 
     def _plug(self) -> None:
         assert self._loop is not None
@@ -389,13 +384,13 @@ class SimServoBus:
     async def unplug(self) -> None:
         """Remove the adapter: the pty and its link vanish, clients get I/O errors."""
         self._unplug()
-        _log().info("sim servo bus unplugged")
+        _LOG.info("sim servo bus unplugged")
 
     async def replug(self) -> None:
         """Bring the adapter back at the same link path (servo state is kept)."""
         if not self._pty.is_open:
             self._plug()
-            _log().info("sim servo bus replugged", path=self.path)
+            _LOG.info("sim servo bus replugged", path=self.path)
 
     async def close(self) -> None:
         """Stop answering and remove the pty."""

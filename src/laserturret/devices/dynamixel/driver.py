@@ -29,7 +29,6 @@ from typing import Any, TypeVar
 
 import dynamixel_sdk as sdk
 import serial
-from structlog.typing import FilteringBoundLogger
 
 from laserturret.config.servos import JointConfig, ServosConfig
 from laserturret.devices.dynamixel.profiles import (
@@ -54,11 +53,8 @@ from laserturret.errors import (
 )
 from laserturret.log import get_logger
 
-
-def _log() -> FilteringBoundLogger:
-    # Looked up at each use: get_logger() binds to the logging configuration of the
-    # moment, and modules are imported before the CLI configures logging.
-    return get_logger("devices.dynamixel")
+# Lazy: it follows the logging configuration current when it logs.
+_LOG = get_logger("devices.dynamixel")
 
 
 T = TypeVar("T")
@@ -295,7 +291,7 @@ class DynamixelServoBus:
             async with asyncio.timeout(CLOSE_TIMEOUT_S):
                 await self._submit(self._shutdown)
         except (DeviceError, TimeoutError) as err:
-            _log().warning("servo shutdown incomplete", error=str(err))
+            _LOG.warning("servo shutdown incomplete", error=str(err))
         finally:
             await self._stop_thread()
             self._set_state(BusState.CLOSED)
@@ -320,8 +316,8 @@ class DynamixelServoBus:
 
     def _set_state(self, state: BusState) -> None:
         if state is not self._state:
-            _log().info("servo bus state", old=self._state.value, new=state.value,
-                        port=self.port_name)
+            _LOG.info("servo bus state", old=self._state.value, new=state.value,
+                      port=self.port_name)
             self._state = state
 
     # --- worker thread -------------------------------------------------------------
@@ -407,13 +403,13 @@ class DynamixelServoBus:
     def _summary(self) -> None:
         now = (self._clamped, self._late, self._superseded)
         if now != self._logged:
-            _log().warning("servo command anomalies", clamped=self._clamped, late=self._late,
-                           superseded=self._superseded, sent=self._sent)
+            _LOG.warning("servo command anomalies", clamped=self._clamped, late=self._late,
+                         superseded=self._superseded, sent=self._sent)
             self._logged = now
 
     def _lost(self, err: BaseException) -> None:
         self._last_error = f"port {self.port_name} lost: {err}"
-        _log().warning("servo port lost", port=self.port_name, error=str(err))
+        _LOG.warning("servo port lost", port=self.port_name, error=str(err))
         self._close_port()
         self._set_state(BusState.RECONNECTING)
         self._queue.put(_WAKE)
@@ -565,8 +561,8 @@ class DynamixelServoBus:
                     f"{p.key!r} expects {p.model_number} ({p.title})")
             firmware = self._read(cal, p.reg("firmware_version"))
             self._configure(cal)
-            _log().info("servo configured", joint=cal.name, id=cal.dxl_id, model=model,
-                        firmware=firmware, limits_ticks=cal.limit_ticks)
+            _LOG.info("servo configured", joint=cal.name, id=cal.dxl_id, model=model,
+                      firmware=firmware, limits_ticks=cal.limit_ticks)
         group = sdk.GroupSyncWrite(self._port, self._ph, p.goal_position.address,
                                    p.goal_position.size)
         for cal in self.joints:
@@ -632,23 +628,23 @@ class DynamixelServoBus:
         Torque goes off even when parking failed (a lost port, a malformed reply).
         """
         if self._port is None or self._group is None:
-            _log().warning("servo port down at shutdown: cannot park or release torque")
+            _LOG.warning("servo port down at shutdown: cannot park or release torque")
             return
         try:
             try:
                 self._park()
             except (*_PORT_ERRORS, *_MALFORMED_REPLY) as err:
-                _log().warning("servo park failed; turning torque off where they are",
-                               error=f"{type(err).__name__}: {err}")
+                _LOG.warning("servo park failed; turning torque off where they are",
+                             error=f"{type(err).__name__}: {err}")
             torque = self.profile.reg("torque_enable")
             for cal in self.joints:
                 self._ph.write1ByteTxOnly(self._port, cal.dxl_id, torque.address, 0)
             for cal in self.joints:
                 if self._read(cal, torque) != 0:
-                    _log().warning("torque still on after shutdown", joint=cal.name)
-            _log().info("servos torque off")
+                    _LOG.warning("torque still on after shutdown", joint=cal.name)
+            _LOG.info("servos torque off")
         except (*_PORT_ERRORS, *_MALFORMED_REPLY) as err:
-            _log().warning("servo shutdown failed", error=f"{type(err).__name__}: {err}")
+            _LOG.warning("servo shutdown failed", error=f"{type(err).__name__}: {err}")
         finally:
             self._close_port()
 
@@ -672,8 +668,8 @@ class DynamixelServoBus:
                         abs(here - park[cal.dxl_id]) > PARK_TOLERANCE_TICKS:
                     near = False
             if near:
-                _log().info("servos parked", park_ticks=park)
+                _LOG.info("servos parked", park_ticks=park)
                 return
             time.sleep(PARK_POLL_S)
-        _log().warning("servos not parked in time", park_ticks=park,
-                       timeout_s=PARK_TIMEOUT_S)
+        _LOG.warning("servos not parked in time", park_ticks=park,
+                     timeout_s=PARK_TIMEOUT_S)

@@ -71,6 +71,9 @@ from laserturret.errors import (
 )
 from laserturret.log import get_logger
 
+# Lazy: it follows the logging configuration current when it logs.
+_LOG = get_logger("kobuki")
+
 BAUDRATE = 115200
 #: Opening a tty takes milliseconds; longer means a hung adapter.
 OPEN_TIMEOUT_S = 2.0
@@ -163,8 +166,6 @@ class KobukiDriver:
         self, config: MobileBaseConfig, port: str, *, clock: Clock = time.monotonic_ns
     ) -> None:
         self._cfg = config
-        # Bound per instance: module import may precede configure_logging().
-        self._log = get_logger("kobuki")
         self.port = port
         self._clock = clock
         self._state = LinkState.CLOSED
@@ -337,7 +338,7 @@ class KobukiDriver:
         self._reverse_bumper = bump
         self._safety = SafetyState(False, bump, Cliff(0), WheelDrop(0), self._clock(),
                                    reverse_only=bool(bump))
-        self._log.info("kobuki safety cleared", reverse_only=bool(bump))
+        _LOG.info("kobuki safety cleared", reverse_only=bool(bump))
 
     async def next_odometry(self) -> Odometry:
         """Wait for the next odometry update.
@@ -366,12 +367,12 @@ class KobukiDriver:
             self._cmd = STOP
             self._send(STOP)
             if not self._failing:
-                self._log.exception("kobuki packet handling failed; stopping")
+                _LOG.exception("kobuki packet handling failed; stopping")
             self._failing += 1
             self.handler_errors += 1
         else:
             if self._failing:
-                self._log.info("kobuki packet handling recovered", failed_packets=self._failing)
+                _LOG.info("kobuki packet handling recovered", failed_packets=self._failing)
                 self._failing = 0
 
     def _handle(self, payload: bytes) -> None:
@@ -432,7 +433,7 @@ class KobukiDriver:
         self._safety = SafetyState(True, s.bumper, s.cliff, s.wheel_drop, s.stamp_ns)
         self._cmd = STOP
         self._send(STOP)
-        self._log.warning("kobuki safety stop", cause=_describe(self._safety))
+        _LOG.warning("kobuki safety stop", cause=_describe(self._safety))
         return True
 
     def _check_watchdog(self, now_ns: int) -> bool:
@@ -442,7 +443,7 @@ class KobukiDriver:
         self._cmd = STOP
         self._send(STOP)
         self.watchdog_stops += 1
-        self._log.warning("kobuki command watchdog: stopping", watchdog_s=self._cfg.watchdog_s)
+        _LOG.warning("kobuki command watchdog: stopping", watchdog_s=self._cfg.watchdog_s)
         return True
 
     def _send(self, *items: BaseControl | RequestExtra | GetControllerGain
@@ -456,7 +457,7 @@ class KobukiDriver:
 
     def _set_state(self, state: LinkState) -> None:
         if state is not self._state:
-            self._log.info("kobuki link", port=self.port, old=self._state.value, new=state.value)
+            _LOG.info("kobuki link", port=self.port, old=self._state.value, new=state.value)
             self._state = state
 
     async def _open(self) -> None:
@@ -532,11 +533,11 @@ class KobukiDriver:
             ) from err
         fw = self.firmware_version
         if fw is not None and (fw.major, fw.minor, fw.patch) not in RECOMMENDED_FIRMWARE:
-            self._log.warning("kobuki firmware not one of the recommended", firmware=str(fw),
-                              recommended=[".".join(map(str, v)) for v in RECOMMENDED_FIRMWARE])
-        self._log.info("kobuki identified", port=self.port,
-                       hardware=str(self.hardware_version),
-                       firmware=str(self.firmware_version), udid=str(self.udid))
+            _LOG.warning("kobuki firmware not one of the recommended", firmware=str(fw),
+                         recommended=[".".join(map(str, v)) for v in RECOMMENDED_FIRMWARE])
+        _LOG.info("kobuki identified", port=self.port,
+                  hardware=str(self.hardware_version),
+                  firmware=str(self.firmware_version), udid=str(self.udid))
 
     async def _drop_transport(self) -> None:
         t, link = self._transport, self._link
@@ -557,7 +558,7 @@ class KobukiDriver:
     def _on_link_lost(self, link: _Link, exc: Exception | None) -> None:
         if link is not self._link or self._state is not LinkState.RUNNING:
             return
-        self._log.warning("kobuki port lost", port=self.port, error=str(exc))
+        _LOG.warning("kobuki port lost", port=self.port, error=str(exc))
         self._lose_link()
 
     def _lose_link(self) -> None:
@@ -583,8 +584,8 @@ class KobukiDriver:
                 await asyncio.sleep(SUPERVISE_PERIOD_S)
                 if self._state is LinkState.RUNNING:
                     if loop.time() - self._last_feedback_s > FEEDBACK_TIMEOUT_S:
-                        self._log.warning("kobuki feedback timeout", port=self.port,
-                                          timeout_s=FEEDBACK_TIMEOUT_S)
+                        _LOG.warning("kobuki feedback timeout", port=self.port,
+                                     timeout_s=FEEDBACK_TIMEOUT_S)
                         self._lose_link()
                     else:
                         self._check_watchdog(self._clock())
@@ -613,7 +614,7 @@ class KobukiDriver:
         self._cmd_ns = self._clock()
         self._send(STOP)
         self._set_state(LinkState.RUNNING)
-        self._log.info("kobuki reconnected", port=self.port, attempts=attempts)
+        _LOG.info("kobuki reconnected", port=self.port, attempts=attempts)
 
 
 def _describe(s: SafetyState) -> str:
