@@ -30,8 +30,7 @@ import random
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -620,14 +619,6 @@ class ThreadedSimServoBus:
     def __exit__(self, *exc: object) -> None:
         self._loop.call_soon_threadsafe(self._loop.stop)
         self._thread.join(THREAD_START_TIMEOUT_S)
-
-
-@contextmanager
-def threaded_sim(profile: ServoProfile, **kwargs: Any) -> Iterator[ThreadedSimServoBus]:
-    """A started :class:`ThreadedSimServoBus`; ``kwargs`` go to :class:`SimServoBus`."""
-    runner = ThreadedSimServoBus(SimServoBus(profile, **kwargs))
-    with runner:
-        yield runner
 
 
 class SimulatedServoBus:

@@ -48,20 +48,15 @@ class World:
         """The world a configuration describes."""
         return World(tuple(cfg.walls_m), tuple(cfg.drops_m))
 
-    def wall_clearance(self, x_m: float, y_m: float) -> tuple[float, float, float]:
-        """Distance from (x, y) to the nearest wall and that wall point (inf if none)."""
-        best = (math.inf, x_m, y_m)
-        for s in self.walls:
-            cx, cy = _closest_on_segment(x_m, y_m, s)
-            d = math.hypot(cx - x_m, cy - y_m)
-            if d < best[0]:
-                best = (d, cx, cy)
-        return best
+    def wall_distance(self, x_m: float, y_m: float) -> float:
+        """Distance from (x, y) to the nearest wall (inf if there is none)."""
+        return min((math.dist((x_m, y_m), _closest_on_segment(x_m, y_m, s))
+                    for s in self.walls), default=math.inf)
 
     def blocks(self, old: Pose2D, new: Pose2D) -> bool:
         """True if moving the robot's centre from ``old`` to ``new`` pushes into a wall."""
-        d_new = self.wall_clearance(new.x_m, new.y_m)[0]
-        return d_new < ROBOT_RADIUS_M and d_new < self.wall_clearance(old.x_m, old.y_m)[0]
+        d_new = self.wall_distance(new.x_m, new.y_m)
+        return d_new < ROBOT_RADIUS_M and d_new < self.wall_distance(old.x_m, old.y_m)
 
     def bumpers(self, pose: Pose2D) -> Bumper:
         """Bumpers pressed by walls within the margin, by the contact's bearing."""

@@ -55,18 +55,18 @@ def test_decimate_keeps_first_last_and_spacing() -> None:
 
 def test_goal_controller_turns_in_place_when_goal_is_behind() -> None:
     ctl = GoalController(GoalControlConfig(), 0.14, 1.0)
-    cmd = ctl.step(Pose2D(0.0, 0.0, 0.0), (-1.0, 0.1), 0.02, tolerance_m=0.2, final=True)
+    cmd = ctl.step(Pose2D(0.0, 0.0, 0.0), (-1.0, 0.1), 0.02, final=True)
     assert cmd.turning_in_place and cmd.v_mps == 0.0 and cmd.omega_radps == 1.0
-    ahead = ctl.step(Pose2D(0.0, 0.0, math.pi), (-1.0, 0.1), 0.02, tolerance_m=0.2, final=True)
+    ahead = ctl.step(Pose2D(0.0, 0.0, math.pi), (-1.0, 0.1), 0.02, final=True)
     assert not ahead.turning_in_place and ahead.v_mps > 0.1
 
 
 def test_goal_controller_slows_down_before_the_goal() -> None:
     cfg = GoalControlConfig(linear_kp=10.0)
     far = GoalController(cfg, 0.5, 1.0).step(Pose2D(0, 0, 0), (2.0, 0.0), 0.02,
-                                            tolerance_m=0.02, final=True)
+                                            final=True)
     near = GoalController(cfg, 0.5, 1.0).step(Pose2D(0, 0, 0), (0.1, 0.0), 0.02,
-                                             tolerance_m=0.02, final=True)
+                                             final=True)
     assert far.v_mps == 0.5
     assert near.v_mps == pytest.approx(math.sqrt(2 * cfg.decel_mps2 * 0.1))
 

@@ -128,7 +128,7 @@ class JointCalibration:
         self.max_rad = math.radians(joint.max_deg)
         self.park_rad = math.radians(joint.park_deg)
         for label, rad in (("min_deg", self.min_rad), ("max_deg", self.max_rad)):
-            ticks = self._raw_ticks(rad)
+            ticks = self.to_ticks(rad)
             if not 0 <= ticks <= profile.ticks - 1:
                 raise ConfigError(
                     f"servos.{name}.{label}: maps to servo tick {ticks}, outside the "
@@ -136,17 +136,14 @@ class JointCalibration:
         lo, hi = sorted((self.to_ticks(self.min_rad), self.to_ticks(self.max_rad)))
         self.limit_ticks = (lo, hi)
 
-    def _raw_ticks(self, joint_rad: float) -> int:
-        servo_rad = self.zero_rad + self.direction * joint_rad
-        return self.profile.center_tick + round(servo_rad / self.profile.rad_per_tick)
-
     def clamp(self, joint_rad: float) -> float:
         """The angle limited to [min, max]."""
         return min(max(joint_rad, self.min_rad), self.max_rad)
 
     def to_ticks(self, joint_rad: float) -> int:
-        """Goal ticks for a joint angle (clamp first; the result is then in range)."""
-        return self._raw_ticks(joint_rad)
+        """Goal ticks for a joint angle (not clamped: clamp first to stay in range)."""
+        servo_rad = self.zero_rad + self.direction * joint_rad
+        return self.profile.center_tick + round(servo_rad / self.profile.rad_per_tick)
 
     def to_rad(self, ticks: int) -> float:
         """Joint angle of a servo position."""

@@ -598,7 +598,7 @@ class PacketFinder:
             end = i + 4 + n
             if size < end:
                 break
-            if n and reduce(xor, buf[i + 2 : end], 0) == 0:
+            if n and checksum(buf[i + 2 : end]) == 0:
                 if self._fail_end is not None:
                     self.truncated += 1
                     self._fail_end = None

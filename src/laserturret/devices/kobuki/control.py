@@ -134,8 +134,7 @@ class GoalController:
         self.angular = PID(cfg.angular_kp, cfg.angular_ki, cfg.angular_kd)
         self._turning = False
 
-    def step(self, pose: Pose2D, goal: Point, dt: float, *, tolerance_m: float,
-             final: bool) -> ControlOutput:
+    def step(self, pose: Pose2D, goal: Point, dt: float, *, final: bool) -> ControlOutput:
         """Velocity towards ``goal`` from ``pose`` (``odom``); decelerates if ``final``."""
         cfg = self._cfg
         dx, dy = goal[0] - pose.x_m, goal[1] - pose.y_m
@@ -207,8 +206,7 @@ async def follow_trajectory(
             ) <= ctl_cfg.waypoint_tolerance_m:
                 index += 1
             final = index == last
-            tol = final_tol if final else ctl_cfg.waypoint_tolerance_m
-            cmd = ctl.step(pose, waypoints[index], dt, tolerance_m=tol, final=final)
+            cmd = ctl.step(pose, waypoints[index], dt, final=final)
             d = cmd.distance_m
             if progress is not None:
                 progress(Progress(odo.stamp_ns, index, len(waypoints), d,
