@@ -369,9 +369,11 @@ async def test_feedback_timeout_stops_and_recovers(make_rig: RigFactory) -> None
     d = rig.driver
     d.command_velocity(0.1, 0.0)
     await rig.packets(2)
-    rig.sim.drop_packets(40)  # 0.8 s of silence at the idle 50 Hz rate
+    rig.sim.drop_packets(75)  # 1.5 s of silence at the idle 50 Hz rate
     await until(lambda: d.state is LinkState.RECONNECTING)
-    assert rig.sim.command == STOP
+    # The stop is sent on the timeout, not only once the link is back.
+    await until(lambda: rig.sim.command == STOP or d.state is not LinkState.RECONNECTING)
+    assert rig.sim.command == STOP and d.state is LinkState.RECONNECTING
     assert d.watchdog_stops == 0
     await until(lambda: d.state is LinkState.RUNNING)
     await rig.packets(2)
