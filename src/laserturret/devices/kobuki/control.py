@@ -157,6 +157,25 @@ class GoalController:
         return ControlOutput(v, w, d, e, False)
 
 
+class _StepTimes:
+    """Per odometry update: dt since the previous one and time since the first [s]."""
+
+    __slots__ = ("_last_ns", "_start_ns")
+
+    def __init__(self) -> None:
+        self._start_ns: int | None = None
+        self._last_ns = 0
+
+    def step(self, stamp_ns: int) -> tuple[float, float]:
+        """``(dt, elapsed)`` for an update stamped ``stamp_ns``."""
+        if self._start_ns is None:
+            self._start_ns = self._last_ns = stamp_ns
+            return FIRST_DT_S, 0.0
+        dt = (stamp_ns - self._last_ns) / 1e9
+        self._last_ns = stamp_ns
+        return dt, (stamp_ns - self._start_ns) / 1e9
+
+
 def _stop(base: MobileBase) -> None:
     # Already stopped by the driver if the latch is set or the link is gone.
     with contextlib.suppress(SafetyError, DeviceIOError):
@@ -188,19 +207,14 @@ async def follow_trajectory(
         raise ValueError("follow_trajectory needs at least one point")
     final_tol = ctl_cfg.tolerance_m if tolerance_m is None else tolerance_m
     ctl = GoalController(ctl_cfg, config.max_speed_mps, config.max_omega_radps)
-    start_ns: int | None = None
-    last_ns: int | None = None
+    times = _StepTimes()
+    last = len(waypoints) - 1
     index = 0
     try:
         while True:
             odo = await base.next_odometry()
-            if start_ns is None:
-                start_ns = odo.stamp_ns
-            dt = FIRST_DT_S if last_ns is None else (odo.stamp_ns - last_ns) / 1e9
-            last_ns = odo.stamp_ns
-            elapsed = (odo.stamp_ns - start_ns) / 1e9
+            dt, elapsed = times.step(odo.stamp_ns)
             pose = odo.pose
-            last = len(waypoints) - 1
             while index < last and math.hypot(
                 waypoints[index][0] - pose.x_m, waypoints[index][1] - pose.y_m
             ) <= ctl_cfg.waypoint_tolerance_m:
@@ -250,16 +264,11 @@ async def turn_to_heading(
     ctl = config.control
     pid = PID(ctl.angular_kp, ctl.angular_ki, ctl.angular_kd)
     wmax = config.max_omega_radps
-    start_ns: int | None = None
-    last_ns: int | None = None
+    times = _StepTimes()
     try:
         while True:
             odo = await base.next_odometry()
-            if start_ns is None:
-                start_ns = odo.stamp_ns
-            dt = FIRST_DT_S if last_ns is None else (odo.stamp_ns - last_ns) / 1e9
-            last_ns = odo.stamp_ns
-            elapsed = (odo.stamp_ns - start_ns) / 1e9
+            dt, elapsed = times.step(odo.stamp_ns)
             e = angle_difference(yaw_rad, odo.pose.yaw_rad)
             if abs(e) <= tolerance_rad:
                 return GoalResult(True, abs(e), elapsed, odo.pose)
