@@ -12,6 +12,7 @@ from pathlib import Path
 import dynamixel_sdk as sdk
 import pytest
 
+from laserturret.cli import main
 from laserturret.devices.dynamixel.profiles import PROFILES
 
 REPO = Path(__file__).resolve().parents[2]
@@ -54,3 +55,12 @@ def test_sim_servos_serves_the_sdk_and_exits_cleanly(tmp_path: Path, profile: st
     assert proc.returncode == 0
     assert str(link) in out
     assert not link.exists()
+
+
+def test_refuses_to_replace_a_regular_file(tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
+    f = tmp_path / "precious"
+    f.write_text("keep me")
+    assert main(["sim", "servos", "--link", str(f)]) == 2
+    assert "not a symlink" in capsys.readouterr().err
+    assert f.read_text() == "keep me"

@@ -10,8 +10,9 @@ import argparse
 import asyncio
 import dataclasses
 import signal
+import sys
 
-from laserturret.cli import EXIT_NO_ANSWER, EXIT_OK
+from laserturret.cli import EXIT_OK, EXIT_USAGE
 from laserturret.config import load_settings
 from laserturret.devices.dynamixel.profiles import PROFILES, get_profile
 from laserturret.errors import DeviceError
@@ -43,11 +44,12 @@ def _run(args: argparse.Namespace) -> int:
     ids = (settings.servos.pan.id, settings.servos.tilt.id)
     baud = args.baud or settings.servos.baud or profile.default_baud
     try:
-        bus = SimServoBus(profile, ids=ids, link=args.link, baud_bps=baud)
-        return asyncio.run(_serve(bus, baud))
+        return asyncio.run(_serve(SimServoBus(profile, ids=ids, link=args.link,
+                                              baud_bps=baud), baud))
     except DeviceError as err:
-        _LOG.error("sim servo bus failed", error=str(err))
-        return EXIT_NO_ANSWER
+        # The pty refused --link: a regular file there is bad input, never replaced.
+        print(f"laserturret: {err}", file=sys.stderr)
+        return EXIT_USAGE
 
 
 async def _serve(bus: SimServoBus, baud: int) -> int:
