@@ -62,8 +62,9 @@ class ServosConfig(Section):
     p_gain: int | None = Field(None, ge=0, le=16383, description="MX only, raw")
     i_gain: int | None = Field(None, ge=0, le=16383, description="MX only, raw")
     d_gain: int | None = Field(None, ge=0, le=16383, description="MX only, raw")
-    health_period_s: float = Field(1.0, gt=0.0, le=60.0,
-                                   description="read-back of one joint's health every period")
+    health_period_s: float = Field(
+        1.0, gt=0.0, le=60.0,
+        description="each joint's health read back once per period (the two alternate)")
 
     @model_validator(mode="after")
     def _distinct_ids(self) -> ServosConfig:
