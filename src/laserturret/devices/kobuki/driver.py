@@ -591,9 +591,13 @@ class KobukiDriver:
                         self._check_watchdog(self._clock())
                 if self._state is LinkState.RECONNECTING:
                     await self._reconnect()
-        except BaseException:
+        except BaseException as err:
             self._cmd = STOP
             self._send(STOP)
+            if not isinstance(err, asyncio.CancelledError):
+                # Nobody awaits this task: say so now, not at garbage collection.
+                _LOG.exception("kobuki supervisor failed: base stopped, no more "
+                               "timeouts or reconnects", port=self.port)
             raise
 
     async def _reconnect(self) -> None:
