@@ -7,7 +7,7 @@ Run: ``PYTHONPATH=src python scripts/bench_kobuki.py``. Prints one JSON line:
   1024-byte chunks the serial transport reads;
 * ``command_latency_p50_ms`` / ``_p99_ms``: from a controller's ``command_velocity``
   call to the Base Control bytes arriving at the simulator's end of the pty (an upper
-  bound on "written to the port"), over every command of the goal runs;
+  bound on "written to the port"), over every command of the :func:`go_to_goal` runs;
 * ``goal_time_s`` / ``goal_final_error_m``: mean time per goal and worst distance at
   rest from the goal (simulator ground truth) for :func:`go_to_goal` with the default
   configuration over :data:`GOALS`; ``baseline_*``: the same for the thesis' plain PID

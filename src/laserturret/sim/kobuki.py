@@ -131,7 +131,7 @@ class KobukiSim:
 
     Args:
         config: motion limits, start pose, counters at power-on, UDID and world.
-        link: also expose the pty as this symlink (re-pointed on replug).
+        link: also expose the pty as this symlink (removed on unplug, back on replug).
         pacing: real time or lock-step with the client.
         firmware: the firmware version to report (tests try unsupported ones).
     """

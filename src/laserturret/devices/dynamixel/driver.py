@@ -280,7 +280,9 @@ class DynamixelServoBus:
     async def close(self) -> None:
         """Park both joints, torque off, close the port, join the worker."""
         if self._thread is None or self._state in (BusState.CLOSED, BusState.FAILED):
-            self._state = BusState.CLOSED if self._state is BusState.IDLE else self._state
+            # Never started, already closed, or start-up failed (which joined the worker).
+            if self._state is BusState.IDLE:
+                self._set_state(BusState.CLOSED)
             return
         self._set_state(BusState.CLOSING)
         self._stop.set()
