@@ -85,9 +85,6 @@ class P2Error(IntEnum):
     ACCESS = 0x07
 
 
-P2_ALERT_BIT = 0x80
-
-
 @dataclass(frozen=True, slots=True)
 class Instruction:
     """An instruction packet (host to servo). ``params`` are unstuffed."""
@@ -322,17 +319,6 @@ def decode(frame: bytes, protocol: int, kind: Kind) -> Packet:
 # --- stream finder ---------------------------------------------------------------------
 
 
-@dataclass(frozen=True, slots=True)
-class FinderStats:
-    """What a :class:`PacketFinder` has seen so far."""
-
-    packets: int
-    junk_bytes: int
-    bad_checksum: int
-    truncated: int
-    foreign: int
-
-
 class PacketFinder:
     """Extract packets from a byte stream, resynchronising after junk or damage.
 
@@ -363,11 +349,6 @@ class PacketFinder:
     def pending(self) -> int:
         """Bytes held waiting for the rest of a packet."""
         return len(self._buf)
-
-    def stats(self) -> FinderStats:
-        """A snapshot of the counters."""
-        return FinderStats(self.packets, self.junk_bytes, self.bad_checksum,
-                           self.truncated, self.foreign)
 
     def flush(self) -> int:
         """Drop a partial packet (the line went quiet); returns the bytes dropped."""
