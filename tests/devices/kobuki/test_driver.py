@@ -42,6 +42,14 @@ async def until(cond: Callable[[], bool]) -> None:
             await asyncio.sleep(0.005)
 
 
+async def drive_until_latched(d: KobukiDriver) -> None:
+    """Drive ahead at full speed until the safety latch refuses the command."""
+    with pytest.raises(SafetyError, match="latch"):
+        for _ in range(1000):
+            d.command_velocity(0.14, 0.0)
+            await d.next_odometry()
+
+
 # --- pure ---------------------------------------------------------------------------------
 
 
@@ -177,10 +185,7 @@ async def test_bumper_stops_latches_and_allows_backing_off(make_rig: RigFactory)
     wall_x = 0.8
     rig = await make_rig(walls=((wall_x, -1.0, wall_x, 1.0),))
     d = rig.driver
-    with pytest.raises(SafetyError, match="latch"):
-        for _ in range(1000):
-            d.command_velocity(0.14, 0.0)
-            await d.next_odometry()
+    await drive_until_latched(d)
     assert d.safety.latched and d.safety.bumper == Bumper.CENTRE
     # The stop went out in the same callback: the base has it before the next packet.
     await rig.packets(1)
@@ -206,10 +211,7 @@ async def test_bumper_stops_latches_and_allows_backing_off(make_rig: RigFactory)
 async def test_cliff_stops_and_cannot_be_cleared_over_the_drop(make_rig: RigFactory) -> None:
     rig = await make_rig(drops=((0.6, -1.0, 2.0, 1.0),))
     d = rig.driver
-    with pytest.raises(SafetyError):
-        for _ in range(1000):
-            d.command_velocity(0.14, 0.0)
-            await d.next_odometry()
+    await drive_until_latched(d)
     assert d.safety.cliff & Cliff.CENTRE
     await rig.packets(1)
     assert rig.sim.command == STOP
@@ -224,10 +226,7 @@ async def test_wheel_drop_stops_and_cannot_be_cleared(make_rig: RigFactory) -> N
     # A hole beside the path: the right wheel falls in, no cliff sensor passes over it.
     rig = await make_rig(drops=((0.5, -0.14, 0.6, -0.11),))
     d = rig.driver
-    with pytest.raises(SafetyError, match="latch"):
-        for _ in range(1000):
-            d.command_velocity(0.14, 0.0)
-            await d.next_odometry()
+    await drive_until_latched(d)
     assert d.safety.latched
     assert d.safety.wheel_drop == WheelDrop.RIGHT and not d.safety.cliff
     await rig.packets(1)
