@@ -296,3 +296,25 @@ def test_reopen_backoff_doubles_up_to_the_cap(monkeypatch: pytest.MonkeyPatch) -
     assert waits == [0.1, 0.2, 0.4, 0.8, 1.6, 2.0, 2.0, 2.0]
     assert bus.state is BusState.STREAMING and bus.status().reconnects == 1
     assert "adapter still gone" in (bus.status().last_error or "")
+
+
+async def test_unexpected_worker_error_reopens_instead_of_killing_the_worker(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    async with SimServoBus(MX64_P2, link=tmp_path / "tty") as sim:
+        bus = DynamixelServoBus(config("mx64-p2"), port=sim.path)
+        await bus.start()
+        try:
+            def boom(now_ns: int) -> None:
+                raise RuntimeError("injected")
+
+            monkeypatch.setattr(bus, "_health_step", boom)
+            await wait_for(lambda: bus.status().reconnects == 0
+                           and "injected" in (bus.status().last_error or ""))
+            monkeypatch.undo()
+            await wait_for(lambda: bus.status().reconnects >= 1
+                           and bus.state is BusState.STREAMING)
+            assert bus._thread is not None and bus._thread.is_alive()
+            assert bus.command(0.2, 0.3, time.monotonic_ns()).accepted
+            await wait_for(lambda: sim.servo(1).goal_ticks == bus.pan.to_ticks(0.2))
+        finally:
+            await bus.close()

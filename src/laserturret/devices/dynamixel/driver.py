@@ -364,6 +364,10 @@ class DynamixelServoBus:
             # A malformed reply the SDK tripped over: count it, keep streaming.
             self._health_failures += 1
             self._last_error = f"malformed reply: {type(err).__name__}: {err}"
+        except Exception as err:
+            # A bug, not the bus: never let it end the worker silently; start over.
+            _LOG.exception("servo worker error; reopening the port", port=self.port_name)
+            self._lost(err)
 
     def _flush_command(self) -> None:
         with self._slot_lock:
