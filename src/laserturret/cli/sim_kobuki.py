@@ -40,8 +40,8 @@ async def _serve(sim: KobukiSim) -> int:
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, stop.set)
-    await sim.start()
     try:
+        await sim.start()
         print(sim.path, flush=True)
         await stop.wait()
     finally:
