@@ -13,6 +13,7 @@ import sys
 
 from laserturret.cli import EXIT_OK, EXIT_USAGE
 from laserturret.config import load_settings
+from laserturret.errors import DeviceError
 from laserturret.sim.kobuki import KobukiSim, Pacing
 
 
@@ -29,7 +30,7 @@ def _run(args: argparse.Namespace) -> int:
     try:
         return asyncio.run(_serve(KobukiSim(settings.mobile_base.sim, link=args.link,
                                             pacing=Pacing.REALTIME)))
-    except FileExistsError as err:
+    except DeviceError as err:
         print(f"laserturret: {err}", file=sys.stderr)
         return EXIT_USAGE
 
@@ -39,8 +40,8 @@ async def _serve(sim: KobukiSim) -> int:
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(sig, stop.set)
-    await sim.start()
     try:
+        await sim.start()
         print(sim.path, flush=True)
         await stop.wait()
     finally:

@@ -60,8 +60,11 @@ from laserturret.devices.kobuki.driver import KobukiDriver
 from laserturret.devices.kobuki.odometry import TICK_TO_M, WHEELBASE_M
 from laserturret.devices.mobile_base import Clock, Pose2D
 from laserturret.log import get_logger
-from laserturret.sim._kobuki_pty import PtyPort
+from laserturret.sim.pty import Pty
 from laserturret.sim.world import World
+
+# Lazy: it follows the logging configuration current when it logs.
+_LOG = get_logger("sim.kobuki")
 
 #: A real Kobuki streams one feedback packet every 20 ms from power-on.
 FEEDBACK_PERIOD_S = 0.020
@@ -128,7 +131,7 @@ class KobukiSim:
 
     Args:
         config: motion limits, start pose, counters at power-on, UDID and world.
-        link: also expose the pty as this symlink (re-pointed on replug).
+        link: also expose the pty as this symlink (removed on unplug, back on replug).
         pacing: real time or lock-step with the client.
         firmware: the firmware version to report (tests try unsupported ones).
     """
@@ -143,12 +146,10 @@ class KobukiSim:
     ) -> None:
         cfg = config if config is not None else KobukiSimConfig()
         self._cfg = cfg
-        # Bound per instance: module import may precede configure_logging().
-        self._log = get_logger("sim.kobuki")
         self._pacing = pacing
         self._firmware = firmware
         self.world = World.from_config(cfg.world)
-        self._pty = PtyPort(link)
+        self._pty = Pty(link)
         self._finder = PacketFinder()
         self._task: asyncio.Task[None] | None = None
         self._answered = asyncio.Event()
@@ -187,12 +188,12 @@ class KobukiSim:
         """Open the pty and start streaming.
 
         Raises:
-            FileExistsError: the link path exists and is not a symlink.
+            DeviceError: the link path exists and is not a symlink.
         """
         self._plug()
         self._task = asyncio.get_running_loop().create_task(self._run(), name="kobuki-sim")
-        self._log.info("kobuki sim started", path=self.path, pacing=self._pacing.value,
-                       firmware=".".join(map(str, self._firmware)))
+        _LOG.info("kobuki sim started", path=self.path, pacing=self._pacing.value,
+                  firmware=".".join(map(str, self._firmware)))
 
     async def close(self) -> None:
         """Stop streaming and remove the pty (and its symlink)."""
@@ -201,18 +202,12 @@ class KobukiSim:
             with contextlib.suppress(asyncio.CancelledError):
                 await self._task
             self._task = None
-        self._unplug_fds()
-        self._pty.close(remove_link=True)
+        self._pty.close()
 
     def _plug(self) -> None:
         self._pty.open()
         self._finder = PacketFinder()
-        asyncio.get_running_loop().add_reader(self._pty.master_fd, self._on_readable)
-
-    def _unplug_fds(self) -> None:
-        if self._pty.is_open:
-            asyncio.get_running_loop().remove_reader(self._pty.master_fd)
-            self._pty.close()
+        self._pty.add_reader(asyncio.get_running_loop(), self._on_bytes)
 
     # --- fault hooks -------------------------------------------------------------------
 
@@ -225,15 +220,15 @@ class KobukiSim:
         self._drop += n
 
     def unplug(self) -> None:
-        """Pull the USB cable: the pty disappears, the robot keeps its last command."""
-        self._unplug_fds()
-        self._log.info("kobuki sim unplugged")
+        """Pull the USB cable: pty and link disappear, the robot keeps its last command."""
+        self._pty.close()
+        _LOG.info("kobuki sim unplugged")
 
     def replug(self) -> None:
         """Plug the cable back in: a new pty (the symlink follows it)."""
         if not self._pty.is_open:
             self._plug()
-            self._log.info("kobuki sim plugged in", path=self.path)
+            _LOG.info("kobuki sim plugged in", path=self.path)
 
     # --- ground truth ------------------------------------------------------------------
 
@@ -253,10 +248,7 @@ class KobukiSim:
 
     # --- command side ------------------------------------------------------------------
 
-    def _on_readable(self) -> None:
-        data = self._pty.read()
-        if not data:
-            return
+    def _on_bytes(self, data: bytes) -> None:
         for payload in self._finder.feed(data):
             decoded = decode_commands(payload)
             for cmd in decoded.items:

@@ -30,13 +30,10 @@ import random
 import threading
 import time
 from collections import deque
-from collections.abc import Callable, Iterable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
-
-from structlog.typing import FilteringBoundLogger
 
 from laserturret.config.servos import ServosConfig
 from laserturret.devices.dynamixel.codec import (
@@ -61,11 +58,8 @@ from laserturret.errors import FramingError
 from laserturret.log import get_logger
 from laserturret.sim.pty import Pty
 
-
-def _log() -> FilteringBoundLogger:
-    # Looked up at each use: get_logger() binds to the logging configuration of the
-    # moment, and modules are imported before the CLI configures logging.
-    return get_logger("sim.servo_bus")
+# Lazy: it follows the logging configuration current when it logs.
+_LOG = get_logger("sim.servo_bus")
 
 
 # A partial packet left this long without more bytes is dropped as truncated; a real
@@ -75,7 +69,7 @@ RX_GAP_S = 0.020
 BITS_PER_BYTE = 10
 # Return Delay Time is in units of 2 us (reference section 6).
 RETURN_DELAY_UNIT_S = 2e-6
-# Sync writes remembered for tests and the benchmark (a minute at 50 Hz).
+# SyncWrites remembered (stamp, value sent per ID) for tests (a minute at 50 Hz).
 HISTORY_LENGTH = 3000
 # Plausible constant readings of an idle servo on a 12 V supply.
 SIM_VOLTAGE_DV = 120
@@ -338,13 +332,12 @@ class SimServoBus:
         if baud_bps is not None:
             for s in self.servos:
                 s.poke("baud_rate", profile.baud_register(baud_bps))
-        self.link = Path(link) if link is not None else None
         self.faults = faults if faults is not None else Faults()
         self.wire_timing = wire_timing
         self.sync_history: deque[tuple[int, dict[int, int]]] = deque(maxlen=HISTORY_LENGTH)
         self._clock_ns = clock_ns
         self._finder = PacketFinder(profile.protocol, "instruction")
-        self._pty: Pty | None = None
+        self._pty = Pty(link)
         self._loop: asyncio.AbstractEventLoop | None = None
         self._gap_timer: asyncio.TimerHandle | None = None
         self._reply_handles: set[asyncio.TimerHandle] = set()
@@ -352,34 +345,29 @@ class SimServoBus:
         self._replies = 0
         self._sync_writes = 0
         self._unsupported = 0
-        self._tx_dropped = 0
 
     # --- life cycle ----------------------------------------------------------------
 
     @property
     def path(self) -> str:
-        """What a client opens (the link if set)."""
-        if self._pty is not None:
-            return self._pty.path
-        if self.link is not None:
-            return str(self.link)
-        raise RuntimeError("simulated bus not started")
+        """What a client opens (the link if set; else the pty, only while plugged)."""
+        return self._pty.path
 
     @property
     def plugged(self) -> bool:
         """Whether the simulated adapter is present."""
-        return self._pty is not None
+        return self._pty.is_open
 
     async def start(self) -> None:
         """Create the pty (and link) and start answering."""
         self._loop = asyncio.get_running_loop()
         self._plug()
-        _log().info("sim servo bus up", path=self.path, profile=self.profile.key,
-                    ids=[s.dxl_id for s in self.servos])
+        _LOG.info("sim servo bus up", path=self.path, profile=self.profile.key,
+                  ids=[s.dxl_id for s in self.servos])
 
     def _plug(self) -> None:
         assert self._loop is not None
-        self._pty = Pty(self.link)
+        self._pty.open()
         self._pty.add_reader(self._loop, self._on_bytes)
 
     def _unplug(self) -> None:
@@ -390,21 +378,18 @@ class SimServoBus:
             self._gap_timer.cancel()
             self._gap_timer = None
         self._finder.flush()
-        if self._pty is not None:
-            self._tx_dropped += self._pty.tx_dropped
-            self._pty.close()
-            self._pty = None
+        self._pty.close()
 
     async def unplug(self) -> None:
         """Remove the adapter: the pty and its link vanish, clients get I/O errors."""
         self._unplug()
-        _log().info("sim servo bus unplugged")
+        _LOG.info("sim servo bus unplugged")
 
     async def replug(self) -> None:
         """Bring the adapter back at the same link path (servo state is kept)."""
-        if self._pty is None:
+        if not self._pty.is_open:
             self._plug()
-            _log().info("sim servo bus replugged", path=self.path)
+            _LOG.info("sim servo bus replugged", path=self.path)
 
     async def close(self) -> None:
         """Stop answering and remove the pty."""
@@ -420,9 +405,8 @@ class SimServoBus:
     def stats(self) -> SimStats:
         """Counters so far."""
         f = self._finder
-        tx_dropped = self._tx_dropped + (self._pty.tx_dropped if self._pty else 0)
         return SimStats(f.packets, self._replies, self._sync_writes, f.junk_bytes,
-                        f.bad_checksum, f.truncated, self._unsupported, tx_dropped)
+                        f.bad_checksum, f.truncated, self._unsupported, self._pty.tx_dropped)
 
     def servo(self, dxl_id: int) -> SimServo:
         """The servo that currently has ``dxl_id``."""
@@ -503,12 +487,13 @@ class SimServoBus:
             elif inst == Inst.SYNC_WRITE:
                 address, _, chunks = parse_sync_write(self.profile.protocol, pkt.params)
                 self._sync_writes += 1
-                goals: dict[int, int] = {}
+                # What each ID was sent, accepted or not: tests check the wire.
+                sent: dict[int, int] = {}
                 for dxl_id, data in chunks.items():
+                    sent[dxl_id] = int.from_bytes(data, "little")
                     for s in self._targets(dxl_id):
                         s.write(address, data)
-                        goals[dxl_id] = s.goal_ticks
-                self.sync_history.append((self._clock_ns(), goals))
+                self.sync_history.append((self._clock_ns(), sent))
             elif inst == Inst.BULK_READ and self.profile.has_bulk_read:
                 for dxl_id, address, length in parse_bulk_read(self.profile.protocol,
                                                                pkt.params):
@@ -579,7 +564,7 @@ class SimServoBus:
         self._reply_handles.add(handle)
 
     def _send(self, frame: bytes) -> None:
-        if self._pty is not None:
+        if self._pty.is_open:
             self._pty.write(frame)
             self._replies += 1
 
@@ -634,14 +619,6 @@ class ThreadedSimServoBus:
     def __exit__(self, *exc: object) -> None:
         self._loop.call_soon_threadsafe(self._loop.stop)
         self._thread.join(THREAD_START_TIMEOUT_S)
-
-
-@contextmanager
-def threaded_sim(profile: ServoProfile, **kwargs: Any) -> Iterator[ThreadedSimServoBus]:
-    """A started :class:`ThreadedSimServoBus`; ``kwargs`` go to :class:`SimServoBus`."""
-    runner = ThreadedSimServoBus(SimServoBus(profile, **kwargs))
-    with runner:
-        yield runner
 
 
 class SimulatedServoBus:

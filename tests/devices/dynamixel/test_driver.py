@@ -117,6 +117,19 @@ async def test_soft_limits_clamp_and_never_send_outside(
     assert not bad.accepted
     st = bus.status()
     assert (st.clamped, st.rejected) == (1, 1)
+    # A sweep far past both limits: every goal on the wire lies inside them.
+    sweep = [math.radians(a) for a in range(-400, 401, 50)]
+    for k, angle in enumerate(sweep):
+        bus.command(angle, -angle, time.monotonic_ns())
+        await wait_for(lambda k=k: bus.status().sent == k + 2, poll_s=0.0005)
+    await wait_for(lambda: sim.stats().sync_writes == len(sweep) + 1)
+    for _, goals in sim.sync_history:
+        for cal in bus.joints:
+            lo, hi = cal.limit_ticks
+            assert lo <= goals[cal.dxl_id] <= hi
+    assert bus.status().clamped == 1 + sum(
+        1 for a in sweep if not (bus.pan.min_rad <= a <= bus.pan.max_rad
+                                 and bus.tilt.min_rad <= -a <= bus.tilt.max_rad))
 
 
 async def test_model_mismatch_is_a_clear_error(tmp_path: Path) -> None:
@@ -236,5 +249,72 @@ async def test_bus_faults_during_streaming_are_counted_not_fatal(tmp_path: Path)
             sim.faults.corrupt_tx = sim.faults.corrupt_rx = 0.0
             assert bus.command(0.5, 0.4, time.monotonic_ns()).accepted
             await wait_for(lambda: sim.servo(1).goal_ticks == bus.pan.to_ticks(0.5))
+        finally:
+            await bus.close()
+
+
+async def test_torque_goes_off_when_shutdown_trips_over_malformed_replies(
+        tmp_path: Path) -> None:
+    async with SimServoBus(MX64_P2, link=tmp_path / "tty") as sim:
+        bus = DynamixelServoBus(config("mx64-p2"), port=sim.path)
+        await bus.start()
+        assert bus.command(0.3, 0.4, time.monotonic_ns()).accepted
+        await wait_for(lambda: bus.status().sent == 1)
+        ph = bus._ph
+
+        def short_reply(*_: object) -> object:
+            # What the SDK does when it indexes into a reply it did not length-check.
+            raise IndexError("list index out of range")
+
+        ph.readTxRx = short_reply
+        await bus.close()  # never raises for bus errors
+        assert bus.state is BusState.CLOSED
+        assert bus._thread is not None and not bus._thread.is_alive()
+        for cal in bus.joints:
+            assert not sim.servo(cal.dxl_id).torque_enabled
+
+
+def test_reopen_backoff_doubles_up_to_the_cap(monkeypatch: pytest.MonkeyPatch) -> None:
+    bus = DynamixelServoBus(config("mx64-p2"), port="/nonexistent/ttyDXL")
+    waits: list[float] = []
+
+    class Stop:
+        def is_set(self) -> bool:
+            return False
+
+        def wait(self, timeout_s: float) -> bool:
+            waits.append(timeout_s)
+            return False
+
+    def startup() -> None:
+        if len(waits) < 8:
+            raise DeviceNotFoundError("adapter still gone")
+
+    monkeypatch.setattr(bus, "_stop", Stop())
+    monkeypatch.setattr(bus, "_startup", startup)
+    bus._reconnect()
+    assert waits == [0.1, 0.2, 0.4, 0.8, 1.6, 2.0, 2.0, 2.0]
+    assert bus.state is BusState.STREAMING and bus.status().reconnects == 1
+    assert "adapter still gone" in (bus.status().last_error or "")
+
+
+async def test_unexpected_worker_error_reopens_instead_of_killing_the_worker(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    async with SimServoBus(MX64_P2, link=tmp_path / "tty") as sim:
+        bus = DynamixelServoBus(config("mx64-p2"), port=sim.path)
+        await bus.start()
+        try:
+            def boom(now_ns: int) -> None:
+                raise RuntimeError("injected")
+
+            monkeypatch.setattr(bus, "_health_step", boom)
+            await wait_for(lambda: bus.status().reconnects == 0
+                           and "injected" in (bus.status().last_error or ""))
+            monkeypatch.undo()
+            await wait_for(lambda: bus.status().reconnects >= 1
+                           and bus.state is BusState.STREAMING)
+            assert bus._thread is not None and bus._thread.is_alive()
+            assert bus.command(0.2, 0.3, time.monotonic_ns()).accepted
+            await wait_for(lambda: sim.servo(1).goal_ticks == bus.pan.to_ticks(0.2))
         finally:
             await bus.close()

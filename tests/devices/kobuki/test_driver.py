@@ -18,7 +18,7 @@ from laserturret.devices.kobuki.driver import (
     velocity_to_base_control,
 )
 from laserturret.devices.kobuki.odometry import WHEELBASE_M, KobukiOdometry
-from laserturret.devices.mobile_base import BaseSound, Bumper, Cliff, MobileBase
+from laserturret.devices.mobile_base import BaseSound, Bumper, Cliff, MobileBase, WheelDrop
 from laserturret.errors import (
     DeviceInitError,
     DeviceIOError,
@@ -40,6 +40,14 @@ async def until(cond: Callable[[], bool]) -> None:
     async with asyncio.timeout(WAIT_S):
         while not cond():
             await asyncio.sleep(0.005)
+
+
+async def drive_until_latched(d: KobukiDriver) -> None:
+    """Drive ahead at full speed until the safety latch refuses the command."""
+    with pytest.raises(SafetyError, match="latch"):
+        for _ in range(1000):
+            d.command_velocity(0.14, 0.0)
+            await d.next_odometry()
 
 
 # --- pure ---------------------------------------------------------------------------------
@@ -177,10 +185,7 @@ async def test_bumper_stops_latches_and_allows_backing_off(make_rig: RigFactory)
     wall_x = 0.8
     rig = await make_rig(walls=((wall_x, -1.0, wall_x, 1.0),))
     d = rig.driver
-    with pytest.raises(SafetyError, match="latch"):
-        for _ in range(1000):
-            d.command_velocity(0.14, 0.0)
-            await d.next_odometry()
+    await drive_until_latched(d)
     assert d.safety.latched and d.safety.bumper == Bumper.CENTRE
     # The stop went out in the same callback: the base has it before the next packet.
     await rig.packets(1)
@@ -206,10 +211,7 @@ async def test_bumper_stops_latches_and_allows_backing_off(make_rig: RigFactory)
 async def test_cliff_stops_and_cannot_be_cleared_over_the_drop(make_rig: RigFactory) -> None:
     rig = await make_rig(drops=((0.6, -1.0, 2.0, 1.0),))
     d = rig.driver
-    with pytest.raises(SafetyError):
-        for _ in range(1000):
-            d.command_velocity(0.14, 0.0)
-            await d.next_odometry()
+    await drive_until_latched(d)
     assert d.safety.cliff & Cliff.CENTRE
     await rig.packets(1)
     assert rig.sim.command == STOP
@@ -218,6 +220,21 @@ async def test_cliff_stops_and_cannot_be_cleared_over_the_drop(make_rig: RigFact
     with pytest.raises(SafetyError, match="cannot clear"):
         d.clear_safety()
     assert d.safety.latched
+
+
+async def test_wheel_drop_stops_and_cannot_be_cleared(make_rig: RigFactory) -> None:
+    # A hole beside the path: the right wheel falls in, no cliff sensor passes over it.
+    rig = await make_rig(drops=((0.5, -0.14, 0.6, -0.11),))
+    d = rig.driver
+    await drive_until_latched(d)
+    assert d.safety.latched
+    assert d.safety.wheel_drop == WheelDrop.RIGHT and not d.safety.cliff
+    await rig.packets(1)
+    assert rig.sim.command == STOP
+    with pytest.raises(SafetyError, match="cannot clear"):
+        d.clear_safety()
+    await rig.packets(10)
+    assert rig.sim.command == STOP and d.safety.latched
 
 
 async def test_watchdog_stops_a_stale_command(make_rig: RigFactory) -> None:
@@ -323,14 +340,40 @@ async def test_lost_port_stops_and_reconnects(make_rig: RigFactory) -> None:
     assert rig.sim.command == BaseControl(50, 0)
 
 
+async def test_reconnect_backoff_doubles_up_to_the_cap(monkeypatch: pytest.MonkeyPatch) -> None:
+    d = KobukiDriver(MobileBaseConfig(), "/nonexistent/ttyKOBUKI")
+    delays: list[float] = []
+    real_sleep = asyncio.sleep
+
+    async def sleep(delay_s: float) -> None:
+        delays.append(delay_s)
+        await real_sleep(0)
+
+    async def still_gone() -> None:
+        if len(delays) < 7:
+            raise DeviceNotFoundError("still gone")
+
+    monkeypatch.setattr(d, "_open", still_gone)
+    monkeypatch.setattr(asyncio, "sleep", sleep)
+    await d._reconnect()
+    monkeypatch.undo()
+    assert delays == [0.1, 0.2, 0.4, 0.8, 1.6, 2.0, 2.0]
+    assert d.state is LinkState.RUNNING and d.reconnects == 1
+    await d.close()
+
+
 async def test_feedback_timeout_stops_and_recovers(make_rig: RigFactory) -> None:
-    rig = await make_rig()
+    # A long watchdog: the stop must come from the feedback timeout, not the watchdog.
+    rig = await make_rig(watchdog_s=5.0)
     d = rig.driver
     d.command_velocity(0.1, 0.0)
     await rig.packets(2)
-    rig.sim.drop_packets(40)  # 0.8 s of silence at the idle 50 Hz rate
+    rig.sim.drop_packets(75)  # 1.5 s of silence at the idle 50 Hz rate
     await until(lambda: d.state is LinkState.RECONNECTING)
-    assert rig.sim.command == STOP
+    # The stop is sent on the timeout, not only once the link is back.
+    await until(lambda: rig.sim.command == STOP or d.state is not LinkState.RECONNECTING)
+    assert rig.sim.command == STOP and d.state is LinkState.RECONNECTING
+    assert d.watchdog_stops == 0
     await until(lambda: d.state is LinkState.RUNNING)
     await rig.packets(2)
     assert rig.sim.command == STOP
@@ -341,6 +384,7 @@ async def test_next_odometry_fails_when_link_is_lost(make_rig: RigFactory) -> No
     waiter = asyncio.ensure_future(rig.driver.next_odometry())
     rig.sim.drop_packets(1000)
     rig.sim.unplug()
-    with pytest.raises((DeviceIOError, TimeoutError)):
+    # The waiter learns of the loss; it does not just run into its own timeout.
+    with pytest.raises(DeviceIOError, match="link lost"):
         await waiter
     rig.sim.replug()

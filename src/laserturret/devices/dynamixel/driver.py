@@ -29,7 +29,6 @@ from typing import Any, TypeVar
 
 import dynamixel_sdk as sdk
 import serial
-from structlog.typing import FilteringBoundLogger
 
 from laserturret.config.servos import JointConfig, ServosConfig
 from laserturret.devices.dynamixel.profiles import (
@@ -54,11 +53,8 @@ from laserturret.errors import (
 )
 from laserturret.log import get_logger
 
-
-def _log() -> FilteringBoundLogger:
-    # Looked up at each use: get_logger() binds to the logging configuration of the
-    # moment, and modules are imported before the CLI configures logging.
-    return get_logger("devices.dynamixel")
+# Lazy: it follows the logging configuration current when it logs.
+_LOG = get_logger("devices.dynamixel")
 
 
 T = TypeVar("T")
@@ -93,6 +89,8 @@ SUMMARY_PERIOD_S = 1.0
 SERIAL_POLL_WAIT_S = 0.001
 # What pyserial and termios raise when the adapter has gone (tcflush gives termios.error).
 _PORT_ERRORS = (OSError, termios.error, serial.SerialException)
+# What the SDK raises when it indexes into a stale or short reply it did not length-check.
+_MALFORMED_REPLY = (IndexError, ValueError)
 # Status Return Level used while streaming: reads answered, writes never.
 STREAMING_STATUS_RETURN_LEVEL = 1
 
@@ -130,7 +128,7 @@ class JointCalibration:
         self.max_rad = math.radians(joint.max_deg)
         self.park_rad = math.radians(joint.park_deg)
         for label, rad in (("min_deg", self.min_rad), ("max_deg", self.max_rad)):
-            ticks = self._raw_ticks(rad)
+            ticks = self.to_ticks(rad)
             if not 0 <= ticks <= profile.ticks - 1:
                 raise ConfigError(
                     f"servos.{name}.{label}: maps to servo tick {ticks}, outside the "
@@ -138,17 +136,14 @@ class JointCalibration:
         lo, hi = sorted((self.to_ticks(self.min_rad), self.to_ticks(self.max_rad)))
         self.limit_ticks = (lo, hi)
 
-    def _raw_ticks(self, joint_rad: float) -> int:
-        servo_rad = self.zero_rad + self.direction * joint_rad
-        return self.profile.center_tick + round(servo_rad / self.profile.rad_per_tick)
-
     def clamp(self, joint_rad: float) -> float:
         """The angle limited to [min, max]."""
         return min(max(joint_rad, self.min_rad), self.max_rad)
 
     def to_ticks(self, joint_rad: float) -> int:
-        """Goal ticks for a joint angle (clamp first; the result is then in range)."""
-        return self._raw_ticks(joint_rad)
+        """Goal ticks for a joint angle (not clamped: clamp first to stay in range)."""
+        servo_rad = self.zero_rad + self.direction * joint_rad
+        return self.profile.center_tick + round(servo_rad / self.profile.rad_per_tick)
 
     def to_rad(self, ticks: int) -> float:
         """Joint angle of a servo position."""
@@ -285,7 +280,9 @@ class DynamixelServoBus:
     async def close(self) -> None:
         """Park both joints, torque off, close the port, join the worker."""
         if self._thread is None or self._state in (BusState.CLOSED, BusState.FAILED):
-            self._state = BusState.CLOSED if self._state is BusState.IDLE else self._state
+            # Never started, already closed, or start-up failed (which joined the worker).
+            if self._state is BusState.IDLE:
+                self._set_state(BusState.CLOSED)
             return
         self._set_state(BusState.CLOSING)
         self._stop.set()
@@ -293,9 +290,10 @@ class DynamixelServoBus:
             async with asyncio.timeout(CLOSE_TIMEOUT_S):
                 await self._submit(self._shutdown)
         except (DeviceError, TimeoutError) as err:
-            _log().warning("servo shutdown incomplete", error=str(err))
-        await self._stop_thread()
-        self._set_state(BusState.CLOSED)
+            _LOG.warning("servo shutdown incomplete", error=str(err))
+        finally:
+            await self._stop_thread()
+            self._set_state(BusState.CLOSED)
 
     async def __aenter__(self) -> DynamixelServoBus:
         await self.start()
@@ -317,8 +315,8 @@ class DynamixelServoBus:
 
     def _set_state(self, state: BusState) -> None:
         if state is not self._state:
-            _log().info("servo bus state", old=self._state.value, new=state.value,
-                        port=self.port_name)
+            _LOG.info("servo bus state", old=self._state.value, new=state.value,
+                      port=self.port_name)
             self._state = state
 
     # --- worker thread -------------------------------------------------------------
@@ -362,10 +360,14 @@ class DynamixelServoBus:
                 self._summary()
         except (*_PORT_ERRORS, DeviceIOError) as err:
             self._lost(err)
-        except (IndexError, ValueError) as err:
+        except _MALFORMED_REPLY as err:
             # A malformed reply the SDK tripped over: count it, keep streaming.
             self._health_failures += 1
             self._last_error = f"malformed reply: {type(err).__name__}: {err}"
+        except Exception as err:
+            # A bug, not the bus: never let it end the worker silently; start over.
+            _LOG.exception("servo worker error; reopening the port", port=self.port_name)
+            self._lost(err)
 
     def _flush_command(self) -> None:
         with self._slot_lock:
@@ -404,13 +406,13 @@ class DynamixelServoBus:
     def _summary(self) -> None:
         now = (self._clamped, self._late, self._superseded)
         if now != self._logged:
-            _log().warning("servo command anomalies", clamped=self._clamped, late=self._late,
-                           superseded=self._superseded, sent=self._sent)
+            _LOG.warning("servo command anomalies", clamped=self._clamped, late=self._late,
+                         superseded=self._superseded, sent=self._sent)
             self._logged = now
 
     def _lost(self, err: BaseException) -> None:
         self._last_error = f"port {self.port_name} lost: {err}"
-        _log().warning("servo port lost", port=self.port_name, error=str(err))
+        _LOG.warning("servo port lost", port=self.port_name, error=str(err))
         self._close_port()
         self._set_state(BusState.RECONNECTING)
         self._queue.put(_WAKE)
@@ -526,9 +528,8 @@ class DynamixelServoBus:
         self._open()
         try:
             self._configure_all()
-        except (IndexError, ValueError) as err:
-            # The SDK indexes into replies it did not length-check (a stale or short
-            # status packet): a bus fault, not a bug here.
+        except _MALFORMED_REPLY as err:
+            # A stale or short status packet the SDK tripped over: a bus fault, not a bug.
             self._torque_off_best_effort()
             raise DeviceInitError(f"servo bus on {self.port_name}: malformed reply during "
                                   f"start-up ({type(err).__name__}: {err})") from err
@@ -563,8 +564,8 @@ class DynamixelServoBus:
                     f"{p.key!r} expects {p.model_number} ({p.title})")
             firmware = self._read(cal, p.reg("firmware_version"))
             self._configure(cal)
-            _log().info("servo configured", joint=cal.name, id=cal.dxl_id, model=model,
-                        firmware=firmware, limits_ticks=cal.limit_ticks)
+            _LOG.info("servo configured", joint=cal.name, id=cal.dxl_id, model=model,
+                      firmware=firmware, limits_ticks=cal.limit_ticks)
         group = sdk.GroupSyncWrite(self._port, self._ph, p.goal_position.address,
                                    p.goal_position.size)
         for cal in self.joints:
@@ -625,39 +626,53 @@ class DynamixelServoBus:
         return out
 
     def _shutdown(self) -> None:
-        """Park both joints, then torque off; skipped if the port is down."""
+        """Park both joints, then torque off; skipped if the port is down.
+
+        Torque goes off even when parking failed (a lost port, a malformed reply).
+        """
         if self._port is None or self._group is None:
-            _log().warning("servo port down at shutdown: cannot park or release torque")
+            _LOG.warning("servo port down at shutdown: cannot park or release torque")
             return
-        p = self.profile
-        size = p.goal_position.size
         try:
-            park = {cal.dxl_id: cal.to_ticks(cal.clamp(cal.park_rad)) for cal in self.joints}
-            for dxl_id, ticks in park.items():
-                self._group.changeParam(dxl_id, list(ticks.to_bytes(size, "little")))
-            self._group.txPacket()
-            deadline = time.monotonic() + PARK_TIMEOUT_S
-            while time.monotonic() < deadline:
-                near = True
-                for cal in self.joints:
-                    data, result, _ = self._ph.readTxRx(
-                        self._port, cal.dxl_id, p.present_position.address,
-                        p.present_position.size)
-                    here = int.from_bytes(bytes(data), "little") if data else None
-                    if result != sdk.COMM_SUCCESS or here is None or \
-                            abs(here - park[cal.dxl_id]) > PARK_TOLERANCE_TICKS:
-                        near = False
-                if near:
-                    break
-                time.sleep(PARK_POLL_S)
-            torque = p.reg("torque_enable")
+            try:
+                self._park()
+            except (*_PORT_ERRORS, *_MALFORMED_REPLY) as err:
+                _LOG.warning("servo park failed; turning torque off where they are",
+                             error=f"{type(err).__name__}: {err}")
+            torque = self.profile.reg("torque_enable")
             for cal in self.joints:
                 self._ph.write1ByteTxOnly(self._port, cal.dxl_id, torque.address, 0)
             for cal in self.joints:
                 if self._read(cal, torque) != 0:
-                    _log().warning("torque still on after shutdown", joint=cal.name)
-            _log().info("servos parked, torque off", park_ticks=park)
-        except _PORT_ERRORS as err:
-            _log().warning("servo shutdown failed", error=str(err))
+                    _LOG.warning("torque still on after shutdown", joint=cal.name)
+            _LOG.info("servos torque off")
+        except (*_PORT_ERRORS, *_MALFORMED_REPLY) as err:
+            _LOG.warning("servo shutdown failed", error=f"{type(err).__name__}: {err}")
         finally:
             self._close_port()
+
+    def _park(self) -> None:
+        """SyncWrite the park pose and wait (at most PARK_TIMEOUT_S) until reached."""
+        p = self.profile
+        size = p.goal_position.size
+        park = {cal.dxl_id: cal.to_ticks(cal.clamp(cal.park_rad)) for cal in self.joints}
+        for dxl_id, ticks in park.items():
+            self._group.changeParam(dxl_id, list(ticks.to_bytes(size, "little")))
+        self._group.txPacket()
+        deadline = time.monotonic() + PARK_TIMEOUT_S
+        while time.monotonic() < deadline:
+            near = True
+            for cal in self.joints:
+                data, result, _ = self._ph.readTxRx(
+                    self._port, cal.dxl_id, p.present_position.address,
+                    p.present_position.size)
+                here = int.from_bytes(bytes(data), "little") if data else None
+                if result != sdk.COMM_SUCCESS or here is None or \
+                        abs(here - park[cal.dxl_id]) > PARK_TOLERANCE_TICKS:
+                    near = False
+            if near:
+                _LOG.info("servos parked", park_ticks=park)
+                return
+            time.sleep(PARK_POLL_S)
+        _LOG.warning("servos not parked in time", park_ticks=park,
+                     timeout_s=PARK_TIMEOUT_S)
