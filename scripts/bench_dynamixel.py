@@ -8,6 +8,9 @@ Prints one JSON line:
 * ``bytes_per_tick``: bytes of one SyncWrite carrying both goals;
 * ``bus_occupancy_50hz``: fraction of a 1 Mbit/s bus those bytes take at 50 Hz;
 * ``loop_stall_p99_us``: 99th percentile of the time ``command()`` holds the event loop.
+* ``loop_turn_p99_us`` / ``loop_turn_idle_p99_us``: 99th percentile of one ``command()``
+  plus the two loop turns after it, at 50 Hz, against the same two turns with no command:
+  what the worker thread's wake-up and GIL use cost the loop beyond the call itself.
 
 The simulator runs as its own process (``laserturret sim servos``), as hardware would be
 outside ours; the driver's worker runs in its thread and the ticks on the main loop, as
@@ -29,6 +32,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 RATES_HZ = (50, 100, 250, 500, 750, 1000, 2000, 4000)
@@ -41,6 +45,8 @@ ATTEMPTS = 3
 SETTLE_S = 0.2
 # The simulator process must be up within this time.
 SIM_START_TIMEOUT_S = 20.0
+# Samples of the loop-turn probe (10 s at 50 Hz).
+TURN_SAMPLES = 500
 # Servos and adapter at 1 Mbit/s (thesis 2.1.4; the occupancy figure assumes it too).
 BUS_BPS = 1_000_000
 BITS_PER_BYTE = 10
@@ -88,6 +94,46 @@ def _stop_sim(proc: subprocess.Popen[str]) -> int:
             if event.get("event") == "sim servo bus stopped":
                 return int(event["sync_writes"])
     raise RuntimeError(f"no statistics from the simulator: {err}")
+
+
+async def _loop_turns(n: int, period_s: float, before: Callable[[], object]) -> list[int]:
+    """Durations (ns) of ``before()`` plus two loop turns, once a period, ``n`` times."""
+    out = []
+    for _ in range(n):
+        await asyncio.sleep(period_s)
+        t0 = time.perf_counter_ns()
+        before()
+        await asyncio.sleep(0)
+        await asyncio.sleep(0)
+        out.append(time.perf_counter_ns() - t0)
+    return out
+
+
+def _p99_us(values_ns: list[int]) -> float:
+    ordered = sorted(values_ns)
+    return ordered[int(0.99 * (len(ordered) - 1))] / 1000 if ordered else math.nan
+
+
+async def _loop_turn_figures(profile_key: str, link: Path) -> tuple[float, float]:
+    """(with commands, idle) p99 of the loop-turn probe at 50 Hz, in microseconds."""
+    from laserturret.config.servos import ServosConfig
+    from laserturret.devices.dynamixel.driver import DynamixelServoBus
+
+    proc = _start_sim(profile_key, link)
+    try:
+        cfg = ServosConfig(profile=profile_key, baud=BUS_BPS)  # type: ignore[arg-type]
+        bus = DynamixelServoBus(cfg, port=str(link))
+        await bus.start()
+        try:
+            idle = await _loop_turns(TURN_SAMPLES, 0.02, lambda: None)
+            k = iter(range(TURN_SAMPLES))
+            busy = await _loop_turns(TURN_SAMPLES, 0.02, lambda: bus.command(
+                0.3 * math.sin(next(k) / 50), 0.7, time.monotonic_ns()))
+        finally:
+            await bus.close()
+    finally:
+        _stop_sim(proc)
+    return _p99_us(busy), _p99_us(idle)
 
 
 async def _run_rate(profile_key: str, link: Path, rate_hz: int,
@@ -139,14 +185,15 @@ async def _bench(profile_key: str) -> dict[str, object]:
                 break
             max_rate = rate
             stalls += run_stalls
-    stalls.sort()
-    p99_us = stalls[int(0.99 * (len(stalls) - 1))] / 1000 if stalls else math.nan
+        turn_busy, turn_idle = await _loop_turn_figures(profile_key, link)
     nbytes = _sync_write_bytes(profile_key)
     return {
         "max_rate_hz": max_rate,
         "bytes_per_tick": nbytes,
         "bus_occupancy_50hz": round(nbytes * BITS_PER_BYTE * 50 / BUS_BPS, 5),
-        "loop_stall_p99_us": round(p99_us, 1),
+        "loop_stall_p99_us": round(_p99_us(stalls), 1),
+        "loop_turn_p99_us": round(turn_busy, 1),
+        "loop_turn_idle_p99_us": round(turn_idle, 1),
     }
 
 

@@ -195,9 +195,10 @@ async def test_config_backend_sim_is_a_servo_bus() -> None:
     await bus.start()
     try:
         assert bus.command(0.2, 0.3, time.monotonic_ns()).accepted
-        await wait_for(lambda: bus.status().sent == 1)
-        assert bus.sim.servo(2).goal_ticks == 2048 + round(
-            math.radians(90.0 - math.degrees(0.3)) / MX64_P2.rad_per_tick)
+        expected = 2048 + round(math.radians(90.0 - math.degrees(0.3)) / MX64_P2.rad_per_tick)
+        # Sent on the loop at once; the simulator (same loop) reads it on its next turn.
+        await wait_for(lambda: bus.sim.servo(2).goal_ticks == expected)
+        assert bus.status().sent == 1
     finally:
         await bus.close()
     assert bus.status().state is BusState.CLOSED
