@@ -35,7 +35,7 @@ MARK_HOLD_S = 0.5
 def register_demo(cmds: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add ``relloc demo`` to the relloc command group."""
     demo = cmds.add_parser("demo", help="run a whole relloc on the simulated devices (~7 s)")
-    demo.add_argument("--seed", type=int, default=1, help="where the person stands (default 1)")
+    demo.add_argument("--seed", type=int, default=3, help="where the person stands (default 3)")
     demo.add_argument("--lag", type=float, default=0.25, metavar="S",
                       help="the person's reaction lag in seconds (default 0.25)")
     demo.add_argument("--noise-deg", type=float, default=2.0, metavar="D",
