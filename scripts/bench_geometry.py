@@ -19,8 +19,8 @@ from collections.abc import Callable
 import numpy as np
 
 from laserturret.config import load_settings
-from laserturret.geometry.pointing import PointingModel
 from laserturret.geometry.turret import Turret
+from laserturret.runtime.compose import build_pointing, build_turret
 
 BATCH_POINTS = 10_000
 SCALAR_CALLS = 20_000
@@ -63,7 +63,7 @@ def bench_ik(turret: Turret) -> tuple[float, float]:
 def bench_ray() -> float:
     """Microseconds per pointing ray with the configured body and mounting."""
     settings = load_settings()
-    model = PointingModel.from_config(settings.body, settings.pointing)
+    model = build_pointing(settings.body, settings.pointing)
     rng = np.random.default_rng(SEED)
     quats = rng.normal(size=(1000, 4))
     quats /= np.linalg.norm(quats, axis=1, keepdims=True)
@@ -79,7 +79,7 @@ def bench_ray() -> float:
 
 def main() -> None:
     """Run every benchmark and print the JSON line."""
-    turret = Turret.from_config(load_settings().turret)
+    turret = build_turret(load_settings().turret)
     scalar_us, batch_us = bench_ik(turret)
     ray_us = bench_ray()
     print(json.dumps({

@@ -26,8 +26,8 @@ from laserturret.config import Settings
 from laserturret.config.imu import ImuConfig
 from laserturret.devices.metawear import codec
 from laserturret.devices.metawear.client import MetaWearImu
-from laserturret.geometry.pointing import PointingModel
 from laserturret.log import configure_logging
+from laserturret.runtime.compose import build_pointing
 from laserturret.sim.metawear_board import MetaMotionR, ScriptedMotion
 
 DECODE_ROUNDS = 100_000
@@ -50,7 +50,7 @@ async def bench_realtime(duration_s: float) -> tuple[float, list[float]]:
     latencies_ms: list[float] = []
 
     settings = Settings()
-    model = PointingModel.from_config(settings.body, settings.pointing)
+    model = build_pointing(settings.body, settings.pointing)
 
     async def consume() -> None:
         async for s in imu.samples():

@@ -31,9 +31,14 @@ import time
 import numpy as np
 from scipy.optimize import minimize
 
+from laserturret.config.relloc import RellocConfig
 from laserturret.geometry.frames import wrap_angle
 from laserturret.relloc.participant import ParticipantParams, SimulatedRun, simulate_run
 from laserturret.relloc.solver import solve_relloc
+from laserturret.runtime.compose import build_solver_settings
+
+#: The default ``[relloc]`` settings.
+SETTINGS = build_solver_settings(RellocConfig())
 
 CONDITIONS = ((0.0, 2.0, 0.0), (0.25, 2.0, 0.0), (0.25, 4.0, 0.05))
 BASELINE_THRESHOLD_DEG = 10.0
@@ -95,7 +100,8 @@ def main() -> None:
             n_pairs.append(len(pr))
             for key, fix_z in (("ours", 0.0), ("ours_free_z", None)):
                 gc.collect()  # the simulation's garbage is not the solver's time
-                r = solve_relloc(pr.origins, pr.directions, pr.dots, pr.t_s, fix_z_m=fix_z)
+                r = solve_relloc(pr.origins, pr.directions, pr.dots, pr.t_s, fix_z_m=fix_z,
+                                 settings=SETTINGS)
                 assert r.pose is not None
                 rows[key][0].append(math.hypot(r.pose.tx - truth.tx, r.pose.ty - truth.ty))
                 rows[key][1].append(abs(math.degrees(wrap_angle(r.pose.yaw - truth.yaw))))

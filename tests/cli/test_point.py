@@ -9,7 +9,7 @@ import pytest
 
 from laserturret.cli import main
 from laserturret.config import Settings
-from laserturret.geometry.pointing import PointingModel
+from laserturret.runtime.compose import build_pointing
 
 
 def run_json(capsys: pytest.CaptureFixture[str], *quat: float) -> tuple[int, dict[str, object]]:
@@ -19,7 +19,7 @@ def run_json(capsys: pytest.CaptureFixture[str], *quat: float) -> tuple[int, dic
 
 def test_point_at_floor_target(capsys: pytest.CaptureFixture[str]) -> None:
     s = Settings()
-    q = PointingModel.from_config(s.body, s.pointing).quat_pointing_at([2.0, -1.0, 0.0])
+    q = build_pointing(s.body, s.pointing).quat_pointing_at([2.0, -1.0, 0.0])
     code, out = run_json(capsys, q[3], q[0], q[1], q[2])
     assert code == 0
     np.testing.assert_allclose(out["floor_point"], [2.0, -1.0, 0.0], atol=1e-5)  # type: ignore[arg-type]
@@ -47,6 +47,6 @@ def test_zero_or_non_finite_quaternion_exits_2(
 
 def test_human_readable_output(capsys: pytest.CaptureFixture[str]) -> None:
     s = Settings()
-    q = PointingModel.from_config(s.body, s.pointing).quat_pointing_at([1.0, 1.0, 0.0])
+    q = build_pointing(s.body, s.pointing).quat_pointing_at([1.0, 1.0, 0.0])
     assert main(["point", str(q[3]), str(q[0]), str(q[1]), str(q[2])]) == 0
     assert "floor point" in capsys.readouterr().out

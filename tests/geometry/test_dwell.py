@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from laserturret.config import DwellConfig
 from laserturret.geometry.dwell import Decimator, DwellDetector, decimate
+from laserturret.runtime.compose import build_decimator, build_dwell
 
 
 def _push_all(d: DwellDetector, pts: np.ndarray) -> list[bool]:
@@ -18,9 +19,9 @@ def _push_all(d: DwellDetector, pts: np.ndarray) -> list[bool]:
 
 
 def test_defaults_from_config() -> None:
-    d = DwellDetector.from_config(DwellConfig())
+    d = build_dwell(DwellConfig())
     assert d.samples == 150 and d.threshold_m == 0.15
-    assert Decimator.from_config(DwellConfig()).min_spacing_m == 0.20
+    assert build_decimator(DwellConfig()).min_spacing_m == 0.20
 
 
 @settings(max_examples=40)

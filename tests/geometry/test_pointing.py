@@ -13,10 +13,11 @@ from laserturret.config import Settings
 from laserturret.config.geometry import BodyConfig, PointingConfig
 from laserturret.geometry.frames import quat_from_axis_angle, quat_from_yaw, quat_multiply
 from laserturret.geometry.planes import FLOOR, Plane
-from laserturret.geometry.pointing import BodyMeasures, Miss, PointingModel
+from laserturret.geometry.pointing import BodyMeasures, Miss
+from laserturret.runtime.compose import build_body, build_pointing
 
 SETTINGS = Settings()
-MODEL = PointingModel.from_config(SETTINGS.body, SETTINGS.pointing)
+MODEL = build_pointing(SETTINGS.body, SETTINGS.pointing)
 WALL_AHEAD = Plane.make((3.0, 0.0, 0.0), (-1.0, 0.0, 0.0))
 
 
@@ -30,7 +31,7 @@ def floor_targets() -> st.SearchStrategy[tuple[float, float]]:
 def test_pointing_at_a_floor_target_hits_it(
     xy: tuple[float, float], yaw_origin: float, roll: float
 ) -> None:
-    model = PointingModel.from_config(
+    model = build_pointing(
         SETTINGS.body, PointingConfig(yaw_origin_rad=yaw_origin)
     )
     target = np.array([xy[0], xy[1], 0.0])
@@ -135,10 +136,10 @@ def test_explicit_measures_override_derived_ones() -> None:
     cfg = BodyConfig(height_m=1.8, eye_height_m=1.69, shoulder_height_m=1.47,
                      shoulder_to_wrist_m=0.51, wrist_to_fingertip_m=0.18, handedness="left",
                      shoulder_lateral_m=0.18)
-    b = BodyMeasures.from_config(cfg)
+    b = build_body(cfg)
     assert (b.eye_height_m, b.shoulder_height_m, b.arm_length_m) == (1.69, 1.47, 0.69)
     assert b.shoulder_y_m == 0.18
-    assert BodyMeasures.from_config(BodyConfig(handedness="ignore")).shoulder_y_m == 0.0
+    assert build_body(BodyConfig(handedness="ignore")).shoulder_y_m == 0.0
 
 
 @pytest.mark.parametrize(

@@ -14,10 +14,10 @@ from laserturret.config import TrajectoryConfig
 from laserturret.geometry.trajectories import (
     circle,
     infinity,
-    infinity_from_config,
     polyline,
     resample_constant_speed,
 )
+from laserturret.runtime.compose import build_infinity
 
 
 def _listing_b6(center_cm: float, t_deg: float) -> tuple[float, float]:
@@ -30,7 +30,7 @@ def _listing_b6(center_cm: float, t_deg: float) -> tuple[float, float]:
 
 
 def test_default_is_250_points_over_5_s() -> None:
-    traj = infinity_from_config(TrajectoryConfig())
+    traj = build_infinity(TrajectoryConfig())
     assert len(traj) == 250 and traj.rate_hz == 50.0
     assert traj.duration_s == pytest.approx(5.0)
     assert traj.points_base.shape == (250, 3)

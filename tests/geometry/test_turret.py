@@ -22,12 +22,13 @@ from laserturret.geometry.turret import (
     Unreachable,
     UnreachableReason,
 )
+from laserturret.runtime.compose import build_turret
 
 EXACT_M = 1e-9
 
-OFFSET = Turret.from_config(TurretConfig())  # thesis second model: H 0.30, T 0.075
-COAXIAL = Turret.from_config(TurretConfig(model="coaxial"))
-TALL_OFFSET = Turret.from_config(TurretConfig(height_m=1.2, offset_m=0.2))
+OFFSET = build_turret(TurretConfig())  # thesis second model: H 0.30, T 0.075
+COAXIAL = build_turret(TurretConfig(model="coaxial"))
+TALL_OFFSET = build_turret(TurretConfig(height_m=1.2, offset_m=0.2))
 MODELS = {"offset": OFFSET, "coaxial": COAXIAL, "tall_offset": TALL_OFFSET}
 
 model_name = st.sampled_from(sorted(MODELS))

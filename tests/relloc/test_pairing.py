@@ -9,6 +9,7 @@ import pytest
 
 from laserturret.config.relloc import RellocConfig
 from laserturret.relloc.pairing import PairingBuffer
+from laserturret.runtime.compose import build_pairing_buffer
 
 MS = 1_000_000  # nanoseconds
 T0 = 5_000 * MS  # monotonic clocks do not start at zero
@@ -106,7 +107,7 @@ def test_memory_is_bounded_however_long_it_runs() -> None:
 
 
 def test_since_filters_and_clear_resets() -> None:
-    buf = PairingBuffer.from_config(RellocConfig())
+    buf = build_pairing_buffer(RellocConfig())
     assert buf.capacity == RellocConfig().buffer_capacity
     for k in range(10):
         buf.push_dot(T0 + 20 * k * MS, (float(k), 0.0, 0.0))

@@ -22,9 +22,25 @@ from laserturret.relloc.participant import (
     default_dot_path,
     simulate_run,
 )
-from laserturret.relloc.solver import RellocReason, RellocResult, solve_relloc, submit_solve
+from laserturret.relloc.solver import RellocReason, RellocResult, SolverSettings
+from laserturret.relloc.solver import solve_relloc as _solve_relloc
+from laserturret.relloc.solver import submit_solve as _submit_solve
+from laserturret.runtime.compose import build_solver_settings
 
 EYE = np.array([0.0, 0.0, 1.7])
+SETTINGS = build_solver_settings(RellocConfig())
+
+
+def solve_relloc(*args: object, settings: SolverSettings = SETTINGS, **kw: object) -> RellocResult:
+    """The solver with the default ``[relloc]`` settings unless a test gives others."""
+    return _solve_relloc(*args, settings=settings, **kw)  # type: ignore[arg-type]
+
+
+def submit_solve(
+    *args: object, settings: SolverSettings = SETTINGS, **kw: object
+) -> asyncio.Future[RellocResult]:
+    """The executor solve with the default ``[relloc]`` settings."""
+    return _submit_solve(*args, settings=settings, **kw)  # type: ignore[arg-type]
 
 
 def pose_from_stand(distance_m: float, bearing: float, heading: float) -> Pose4:
@@ -174,7 +190,7 @@ def test_robust_loss_resists_glances() -> None:
         run = simulate_run(seed, params=params)
         assert run.glancing.any()
         robust.append(pos_error(solve_run(run), run.true_pose))
-        lin = solve_run(run, config=RellocConfig(loss="linear"))
+        lin = solve_run(run, settings=build_solver_settings(RellocConfig(loss="linear")))
         plain.append(pos_error(lin, run.true_pose))
     assert np.median(robust) < 0.7 * np.median(plain)
 

@@ -12,10 +12,10 @@ import pytest
 from laserturret.config import Settings
 from laserturret.devices.metawear.client import create_imu
 from laserturret.devices.servo_bus import create_servo_bus
-from laserturret.geometry.pointing import PointingModel
 from laserturret.geometry.trajectories import Trajectory, circle
-from laserturret.geometry.turret import Turret, TurretUnreachableError, UnreachableReason
+from laserturret.geometry.turret import TurretUnreachableError, UnreachableReason
 from laserturret.relloc.solver import RellocReason
+from laserturret.runtime.compose import build_pointing, build_solver_settings, build_turret
 from laserturret.runtime.relloc_session import run_relloc_session
 from laserturret.sim.metawear_board import MetaMotionR, ScriptedMotion
 
@@ -26,9 +26,9 @@ async def test_unreachable_shape_is_refused_up_front() -> None:
     servos = create_servo_bus(s.servos)  # never started: nothing may be sent
     with pytest.raises(TurretUnreachableError) as err:
         await run_relloc_session(
-            servos=servos, imu=create_imu(s.imu), turret=Turret.from_config(s.turret),
-            pointing=PointingModel.from_config(s.body, s.pointing), trajectory=too_far,
-            config=s.relloc,
+            servos=servos, imu=create_imu(s.imu), turret=build_turret(s.turret),
+            pointing=build_pointing(s.body, s.pointing), trajectory=too_far,
+            settings=build_solver_settings(s.relloc),
         )
     assert err.value.reason is UnreachableReason.BEYOND_RANGE
     assert servos.status().commands == 0
@@ -36,7 +36,7 @@ async def test_unreachable_shape_is_refused_up_front() -> None:
 
 async def test_rays_with_no_floor_point_are_refused_and_counted() -> None:
     s = Settings()
-    model = PointingModel.from_config(s.body, s.pointing)
+    model = build_pointing(s.body, s.pointing)
     # The user holds the arm up at a point above eye height: no floor point at all.
     board = MetaMotionR(ScriptedMotion.still(model.quat_pointing_at([3.0, 0.0, 3.0])),
                         realtime=True)
@@ -47,8 +47,9 @@ async def test_rays_with_no_floor_point_are_refused_and_counted() -> None:
         await imu.start()
         try:
             session = await run_relloc_session(
-                servos=servos, imu=imu, turret=Turret.from_config(s.turret), pointing=model,
-                trajectory=circle((1.5, 0.0), 0.5, duration_s=0.2), config=s.relloc,
+                servos=servos, imu=imu, turret=build_turret(s.turret), pointing=model,
+                trajectory=circle((1.5, 0.0), 0.5, duration_s=0.2),
+                settings=build_solver_settings(s.relloc),
             )
         finally:
             await imu.close()

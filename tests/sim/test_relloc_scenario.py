@@ -8,15 +8,16 @@ import pytest
 
 from laserturret.config import Settings
 from laserturret.geometry.frames import Pose4
-from laserturret.geometry.pointing import Miss, PointingModel
+from laserturret.geometry.pointing import Miss
 from laserturret.geometry.trajectories import infinity
 from laserturret.relloc.participant import ParticipantParams
+from laserturret.runtime.compose import build_pointing
 from laserturret.sim.relloc_scenario import RellocScenario, user_position_error_m
 
 
 def test_user_in_base_is_the_inverse_pose() -> None:
     s = Settings()
-    model = PointingModel.from_config(s.body, s.pointing)
+    model = build_pointing(s.body, s.pointing)
     sc = RellocScenario.make(model, ParticipantParams(), seed=4, center_xy=(1.5, 0.0))
     x, y = sc.user_in_base()
     back = sc.true_pose.apply([x, y, 0.0])
@@ -26,7 +27,7 @@ def test_user_in_base_is_the_inverse_pose() -> None:
 
 def test_following_starts_at_board_time() -> None:
     s = Settings()
-    model = PointingModel.from_config(s.body, s.pointing)
+    model = build_pointing(s.body, s.pointing)
     sc = RellocScenario.make(model, ParticipantParams(lag_s=0.0, noise_deg=0.0, bias_deg=0.0),
                              seed=1, center_xy=(1.5, 0.0))
     sc.board.t_s = 12.0

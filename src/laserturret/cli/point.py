@@ -10,7 +10,8 @@ import numpy as np
 
 from laserturret.cli import EXIT_NO_ANSWER, EXIT_OK, EXIT_USAGE
 from laserturret.config import load_settings
-from laserturret.geometry.pointing import Miss, PointingModel
+from laserturret.geometry.pointing import Miss
+from laserturret.runtime.compose import build_pointing
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -26,7 +27,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 def _point(args: argparse.Namespace) -> int:
     settings = load_settings(args.config)
-    model = PointingModel.from_config(settings.body, settings.pointing)
+    model = build_pointing(settings.body, settings.pointing)
     q = np.array([args.qx, args.qy, args.qz, args.qw])
     if not (np.isfinite(q).all() and np.linalg.norm(q) >= 1e-9):
         print("laserturret: point: the quaternion must be finite and of non-zero length",

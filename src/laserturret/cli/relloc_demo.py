@@ -19,10 +19,14 @@ from laserturret.config import Settings, load_settings
 from laserturret.devices.metawear.client import create_imu
 from laserturret.devices.servo_bus import create_servo_bus
 from laserturret.geometry.frames import wrap_angle
-from laserturret.geometry.pointing import PointingModel
-from laserturret.geometry.trajectories import infinity_from_config
-from laserturret.geometry.turret import Turret, Unreachable
+from laserturret.geometry.turret import Unreachable
 from laserturret.relloc.participant import ParticipantParams
+from laserturret.runtime.compose import (
+    build_infinity,
+    build_pointing,
+    build_solver_settings,
+    build_turret,
+)
 from laserturret.runtime.loop import run
 from laserturret.runtime.relloc_session import run_relloc_session
 from laserturret.runtime.tick import monotonic_ns
@@ -61,9 +65,9 @@ def _demo(args: argparse.Namespace) -> int:
 
 
 async def _run(settings: Settings, params: ParticipantParams, seed: int) -> dict[str, object]:
-    turret = Turret.from_config(settings.turret)
-    trajectory = infinity_from_config(settings.trajectory)
-    model = PointingModel.from_config(settings.body, settings.pointing)
+    turret = build_turret(settings.turret)
+    trajectory = build_infinity(settings.trajectory)
+    model = build_pointing(settings.body, settings.pointing)
     scenario = RellocScenario.make(model, params, seed, settings.trajectory.center_m)
     # The demo always drives the simulator, whatever backend the config names.
     servos = create_servo_bus(settings.servos.model_copy(update={"backend": "sim"}))
@@ -75,7 +79,7 @@ async def _run(settings: Settings, params: ParticipantParams, seed: int) -> dict
             scenario.start_following(trajectory)
             session = await run_relloc_session(
                 servos=servos, imu=imu, turret=turret, pointing=model,
-                trajectory=trajectory, config=settings.relloc,
+                trajectory=trajectory, settings=build_solver_settings(settings.relloc),
             )
             result = session.result
             marked: object = None

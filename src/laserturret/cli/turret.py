@@ -28,6 +28,7 @@ from laserturret.cli.png import colour_scale, write_png
 from laserturret.config import load_settings
 from laserturret.geometry.planes import FLOOR, Plane
 from laserturret.geometry.turret import SERVOS, ServoName, Turret, TurretUnreachableError
+from laserturret.runtime.compose import build_turret
 
 #: The distances (m, straight ahead on the floor) of the precision summary.
 SUMMARY_DISTANCES_M = (1.0, 2.0, 3.0, 4.0)
@@ -84,7 +85,7 @@ def _vec(v: Any) -> list[float] | None:
 
 
 def _aim(args: argparse.Namespace) -> int:
-    turret = Turret.from_config(load_settings(args.config).turret)
+    turret = build_turret(load_settings(args.config).turret)
     target = np.array([args.x, args.y, args.z])
     if not np.isfinite(target).all():
         print("laserturret: turret aim: X Y Z must be finite numbers", file=sys.stderr)
@@ -149,7 +150,7 @@ def _fmt(v: Any) -> str:
 
 
 def _precision(args: argparse.Namespace) -> int:
-    turret = Turret.from_config(load_settings(args.config).turret)
+    turret = build_turret(load_settings(args.config).turret)
     servo: ServoName = args.servo or turret.servo.name
     res = SERVOS[servo]
     rows = []

@@ -17,8 +17,6 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from laserturret.config.geometry import DwellConfig
-
 FloatArray = NDArray[np.float64]
 
 
@@ -56,11 +54,6 @@ class DwellDetector:
         self._ref = np.zeros(2)
         self._head = 0  # where the next sample goes; the oldest sample when full
         self._count = 0
-
-    @classmethod
-    def from_config(cls, cfg: DwellConfig) -> DwellDetector:
-        """The detector of the ``[dwell]`` section."""
-        return cls(cfg.samples, cfg.threshold_m)
 
     def __len__(self) -> int:
         """Samples held (at most ``samples``)."""
@@ -120,11 +113,6 @@ class Decimator:
             raise ValueError("min_spacing_m must not be negative")
         self.min_spacing_m = float(min_spacing_m)
         self._last: tuple[float, float] | None = None
-
-    @classmethod
-    def from_config(cls, cfg: DwellConfig) -> Decimator:
-        """The decimator of the ``[dwell]`` section."""
-        return cls(cfg.decimation_m)
 
     def push(self, x_m: float, y_m: float) -> bool:
         """Whether to keep this point (the first one is always kept; non-finite never)."""

@@ -23,17 +23,14 @@ from enum import Enum
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from laserturret.config.geometry import BodyConfig, PointingConfig
 from laserturret.geometry.frames import (
     IDENTITY_QUAT,
     Quat,
     quat_conjugate,
     quat_from_matrix,
-    quat_normalize,
     quat_rotate,
     quat_rotate_point,
     quat_to_matrix,
-    quat_tuple,
     rot_z,
 )
 from laserturret.geometry.planes import FLOOR, PARALLEL_EPS, Plane
@@ -80,26 +77,30 @@ class BodyMeasures:
         return self.shoulder_to_wrist_m + self.wrist_to_fingertip_m
 
     @staticmethod
-    def from_height(height_m: float, handedness: str = "right") -> BodyMeasures:
-        """Measures derived from stature alone with the published segment ratios."""
-        return BodyMeasures.from_config(BodyConfig(height_m=height_m, handedness=handedness))
-
-    @staticmethod
-    def from_config(cfg: BodyConfig) -> BodyMeasures:
-        """Measures from config: explicit values where given, derived from height elsewhere."""
-        h = cfg.height_m
+    def from_height(
+        height_m: float,
+        handedness: str = "right",
+        *,
+        eye_height_m: float | None = None,
+        shoulder_height_m: float | None = None,
+        shoulder_lateral_m: float | None = None,
+        shoulder_to_wrist_m: float | None = None,
+        wrist_to_fingertip_m: float | None = None,
+    ) -> BodyMeasures:
+        """Measures derived from stature with the published segment ratios; a measured
+        value given explicitly wins over its derived one. ``handedness`` is ``"right"``,
+        ``"left"`` or ``"ignore"`` (shoulder on the body axis)."""
 
         def pick(value: float | None, ratio: float) -> float:
-            return value if value is not None else ratio * h
+            return value if value is not None else ratio * height_m
 
-        lateral = pick(cfg.shoulder_lateral_m, SHOULDER_LATERAL_RATIO)
-        side = {"right": -1.0, "left": 1.0, "ignore": 0.0}[cfg.handedness]
+        side = {"right": -1.0, "left": 1.0, "ignore": 0.0}[handedness]
         return BodyMeasures(
-            eye_height_m=pick(cfg.eye_height_m, EYE_HEIGHT_RATIO),
-            shoulder_height_m=pick(cfg.shoulder_height_m, SHOULDER_HEIGHT_RATIO),
-            shoulder_y_m=side * lateral,
-            shoulder_to_wrist_m=pick(cfg.shoulder_to_wrist_m, SHOULDER_TO_WRIST_RATIO),
-            wrist_to_fingertip_m=pick(cfg.wrist_to_fingertip_m, WRIST_TO_FINGERTIP_RATIO),
+            eye_height_m=pick(eye_height_m, EYE_HEIGHT_RATIO),
+            shoulder_height_m=pick(shoulder_height_m, SHOULDER_HEIGHT_RATIO),
+            shoulder_y_m=side * pick(shoulder_lateral_m, SHOULDER_LATERAL_RATIO),
+            shoulder_to_wrist_m=pick(shoulder_to_wrist_m, SHOULDER_TO_WRIST_RATIO),
+            wrist_to_fingertip_m=pick(wrist_to_fingertip_m, WRIST_TO_FINGERTIP_RATIO),
         )
 
     @property
@@ -144,20 +145,6 @@ class PointingModel:
         object.__setattr__(self, "_axis_sensor", (float(a[0]), float(a[1]), float(a[2])))
         yaw = self.yaw_origin_rad
         object.__setattr__(self, "_yaw_cos_sin", (math.cos(yaw), math.sin(yaw)))
-
-    @staticmethod
-    def from_config(body: BodyConfig, pointing: PointingConfig) -> PointingModel:
-        """The model of the configured user and IMU mounting."""
-        q = quat_normalize(pointing.imu_mount_quat)
-        axis = np.asarray(pointing.arm_axis, dtype=np.float64)
-        axis = axis / np.linalg.norm(axis)
-        return PointingModel(
-            body=BodyMeasures.from_config(body),
-            mount_quat=quat_tuple(q),
-            arm_axis=(float(axis[0]), float(axis[1]), float(axis[2])),
-            yaw_origin_rad=pointing.yaw_origin_rad,
-            max_range_m=pointing.max_range_m,
-        )
 
     # --- orientation -> ray ---------------------------------------------------------
 

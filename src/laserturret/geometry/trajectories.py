@@ -15,8 +15,6 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from laserturret.config.geometry import TrajectoryConfig
-
 FloatArray = NDArray[np.float64]
 
 #: Listing B.6 starts its angle at -90 degrees: the dot starts at the shape's
@@ -76,11 +74,6 @@ def infinity(
     x = center_m[0] + size_m * s * np.sin(2.0 * t) / 2.0
     y = center_m[1] - size_m * s * np.cos(t)
     return Trajectory(np.stack([x, y, np.full(n, float(z_m))], axis=1), float(rate_hz))
-
-
-def infinity_from_config(cfg: TrajectoryConfig, z_m: float = 0.0) -> Trajectory:
-    """:func:`infinity` with the ``[trajectory]`` section's centre, size and timing."""
-    return infinity(cfg.center_m, cfg.size_m, cfg.duration_s, cfg.rate_hz, z_m)
 
 
 def circle(

@@ -62,7 +62,6 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from laserturret.config.geometry import TurretConfig
 from laserturret.errors import UnreachableError
 from laserturret.geometry.planes import FLOOR, Plane, intersect_ray_plane, ray_plane_parameter
 
@@ -296,23 +295,6 @@ class Turret:
         self.max_range_m = float(max_range_m)
         self.servo = SERVOS[servo]
         self.wall = wall
-
-    @classmethod
-    def from_config(cls, cfg: TurretConfig) -> Turret:
-        """The turret described by the ``[turret]`` section (``coaxial`` ignores ``offset_m``)."""
-        return cls(
-            height_m=cfg.height_m,
-            offset_m=cfg.offset_m if cfg.model == "offset" else 0.0,
-            limits=JointLimits(
-                math.radians(cfg.pan_min_deg),
-                math.radians(cfg.pan_max_deg),
-                math.radians(cfg.tilt_min_deg),
-                math.radians(cfg.tilt_max_deg),
-            ),
-            max_range_m=cfg.max_range_m,
-            servo=cfg.servo,
-            wall=Plane.make(cfg.wall.point_m, cfg.wall.normal),
-        )
 
     # --- forward kinematics -------------------------------------------------------
 

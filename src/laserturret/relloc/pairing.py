@@ -24,8 +24,6 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from laserturret.config.relloc import RellocConfig
-
 FloatArray = NDArray[np.float64]
 #: A 3-vector as a sequence or an array (both index to floats).
 Vec3Like = Sequence[float] | FloatArray
@@ -120,11 +118,6 @@ class PairingBuffer:
         self._max_gap_ns = round(max_gap_s * NS_PER_S)
         self.n_invalid_rays = 0
         self.n_invalid_dots = 0
-
-    @staticmethod
-    def from_config(cfg: RellocConfig) -> PairingBuffer:
-        """A buffer sized by ``[relloc] buffer_capacity`` and ``max_gap_s``."""
-        return PairingBuffer(cfg.buffer_capacity, cfg.max_gap_s)
 
     @property
     def capacity(self) -> int:

@@ -40,7 +40,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.special import fdtrc  # type: ignore[import-untyped]  # scipy ships no stubs
 
-from laserturret.config.relloc import RellocConfig
 from laserturret.errors import RellocError
 from laserturret.geometry.frames import Pose4, wrap_angle
 
@@ -76,6 +75,26 @@ class RellocReason(Enum):
     RESIDUAL_TOO_HIGH = "residual above the threshold"
     TOO_FEW_PAIRS = "too few usable pairs"
     DEGENERATE_GEOMETRY = "the dots span too small an angle from the user"
+
+
+@dataclass(frozen=True, slots=True)
+class SolverSettings:
+    """Solver and acceptance settings (the ``[relloc]`` keys of the same names; their
+    meaning and units are documented there and in ``docs/relloc.md``)."""
+
+    threshold_deg: float
+    min_pairs: int
+    min_span_deg: float
+    loss: str
+    loss_scale_deg: float
+    outlier_deg: float
+    yaw_grid: int
+    starts: int
+    max_iterations: int
+    lag_min_s: float
+    lag_max_s: float
+    lag_alpha: float
+    lag_effective_fraction: float
 
 
 @dataclass(frozen=True, slots=True)
@@ -445,7 +464,7 @@ def solve_relloc(
     dots: ArrayLike,
     t_s: ArrayLike | None = None,
     *,
-    config: RellocConfig | None = None,
+    settings: SolverSettings,
     fix_z_m: float | None = None,
     estimate_lag: bool = True,
     dot_path: tuple[ArrayLike, ArrayLike] | None = None,
@@ -457,7 +476,8 @@ def solve_relloc(
         directions: ``(N, 3)`` ray directions, any non-zero length.
         dots: ``(N, 3)`` laser dots in ``base_frame`` (metres) paired with each ray.
         t_s: ``(N,)`` ray times (seconds); needed to estimate the lag.
-        config: solver and acceptance settings (defaults: ``RellocConfig()``).
+        settings: solver and acceptance settings (the composition root builds them
+            from ``[relloc]``).
         fix_z_m: hold ``tz`` at this value (both frames on the floor: 0).
         estimate_lag: try the lag within the configured range (needs ``t_s``).
         dot_path: ``(times (M,), dots (M, 3))`` to re-interpolate the dot at
@@ -468,7 +488,7 @@ def solve_relloc(
     Raises:
         RellocError: arrays of the wrong shape or length.
     """
-    cfg = config or RellocConfig()
+    cfg = settings
     start_ns = time.perf_counter_ns()
     o, d, p, t, rejected = _clean(origins, directions, dots, t_s)
     n = len(o)
@@ -506,7 +526,7 @@ def solve_relloc(
     return _result(prob, best, cfg, rejected, iterations, start_ns)
 
 
-def _fit_lag(prob: _Problem, fit0: _Fit, bounds: tuple[float, float], cfg: RellocConfig) -> _Fit:
+def _fit_lag(prob: _Problem, fit0: _Fit, bounds: tuple[float, float], cfg: SolverSettings) -> _Fit:
     """The joint pose-and-lag fit, started at the best lag of a scan with the lag-0 pose."""
     lags = np.linspace(bounds[0], bounds[1], _LAG_SCAN)
     x = fit0.x.copy()
@@ -518,7 +538,7 @@ def _fit_lag(prob: _Problem, fit0: _Fit, bounds: tuple[float, float], cfg: Rello
     return _levenberg_marquardt(prob, x, [*fit0.free, _LAG], bounds, cfg.max_iterations)
 
 
-def _lag_significant(fit0: _Fit, fit1: _Fit, n: int, cfg: RellocConfig) -> bool:
+def _lag_significant(fit0: _Fit, fit1: _Fit, n: int, cfg: SolverSettings) -> bool:
     """F-test: does the lag lower the error more than fitting noise would?
 
     Both fits are scored by the squared angles weighted with the robust weights of the
@@ -539,7 +559,7 @@ def _lag_significant(fit0: _Fit, fit1: _Fit, n: int, cfg: RellocConfig) -> bool:
 
 
 def _result(
-    prob: _Problem, fit: _Fit, cfg: RellocConfig, rejected: int, iterations: int, start_ns: int
+    prob: _Problem, fit: _Fit, cfg: SolverSettings, rejected: int, iterations: int, start_ns: int
 ) -> RellocResult:
     x = fit.x
     th = fit.angles
@@ -588,7 +608,7 @@ def submit_solve(
     dots: ArrayLike,
     t_s: ArrayLike | None = None,
     *,
-    config: RellocConfig | None = None,
+    settings: SolverSettings,
     fix_z_m: float | None = None,
     estimate_lag: bool = True,
     dot_path: tuple[ArrayLike, ArrayLike] | None = None,
@@ -606,7 +626,7 @@ def submit_solve(
         np.array(directions, dtype=np.float64),
         np.array(dots, dtype=np.float64),
         None if t_s is None else np.array(t_s, dtype=np.float64),
-        config=config,
+        settings=settings,
         fix_z_m=fix_z_m,
         estimate_lag=estimate_lag,
         dot_path=None if dot_path is None else (np.array(dot_path[0]), np.array(dot_path[1])),

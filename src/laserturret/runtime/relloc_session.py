@@ -16,14 +16,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from laserturret.config.relloc import RellocConfig
 from laserturret.devices.imu import Imu
 from laserturret.devices.servo_bus import ServoBus
 from laserturret.geometry.pointing import Miss, PointingModel
 from laserturret.geometry.trajectories import Trajectory
 from laserturret.geometry.turret import Turret
 from laserturret.relloc.pairing import NS_PER_S, PairingBuffer
-from laserturret.relloc.solver import RellocResult, submit_solve
+from laserturret.relloc.solver import RellocResult, SolverSettings, submit_solve
 from laserturret.runtime.tick import Ticker, TickStats, monotonic_ns
 
 #: The last dot is held this long after the shape ends: a user who trails the dot is
@@ -50,7 +49,7 @@ async def run_relloc_session(
     turret: Turret,
     pointing: PointingModel,
     trajectory: Trajectory,
-    config: RellocConfig,
+    settings: SolverSettings,
     fix_z_m: float | None = 0.0,
 ) -> RellocSession:
     """Draw ``trajectory`` with the turret while pairing the user's rays, then solve.
@@ -107,7 +106,7 @@ async def run_relloc_session(
     dot_path = (stamps[sent] / NS_PER_S, trajectory.points_base[sent])
     result = await submit_solve(
         pairs.origins, pairs.directions, pairs.dots, pairs.t_s,
-        config=config, fix_z_m=fix_z_m, dot_path=dot_path,
+        settings=settings, fix_z_m=fix_z_m, dot_path=dot_path,
     )
     return RellocSession(
         result=result,
