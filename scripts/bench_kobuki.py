@@ -38,10 +38,10 @@ from laserturret.devices.kobuki.codec import (
     decode_feedback,
     encode_packet,
 )
-from laserturret.devices.kobuki.control import GoalResult, go_to_goal, thesis_move2goal
 from laserturret.devices.kobuki.driver import KobukiDriver
 from laserturret.devices.kobuki.odometry import KobukiOdometry
 from laserturret.log import configure_logging
+from laserturret.runtime.control import GoalResult, go_to_goal, thesis_move2goal
 from laserturret.sim.kobuki import KobukiSim, Pacing
 
 #: Goals in ``odom`` after a reset: all around the robot, near and far.

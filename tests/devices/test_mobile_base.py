@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import pytest
+
 from laserturret.config.mobile_base import MobileBaseConfig
 from laserturret.devices.kobuki.driver import KobukiDriver
 from laserturret.devices.mobile_base import SAFETY_CLEAR, MobileBase, create_mobile_base
-from laserturret.sim.kobuki import SimulatedKobukiBase
+from laserturret.errors import ConfigError
+from laserturret.runtime.compose import build_mobile_base
+from laserturret.runtime.simulated import SimulatedKobukiBase
 
 
 def test_backend_kobuki_is_the_driver_on_the_port() -> None:
@@ -16,5 +20,11 @@ def test_backend_kobuki_is_the_driver_on_the_port() -> None:
 
 
 def test_backend_sim_is_the_driver_on_a_simulator() -> None:
-    base = create_mobile_base(MobileBaseConfig(backend="sim"))
+    base = build_mobile_base(MobileBaseConfig(backend="sim"))
     assert isinstance(base, SimulatedKobukiBase) and isinstance(base, MobileBase)
+
+
+def test_sim_is_not_a_devices_backend() -> None:
+    # devices/ never imports sim/: the simulated composite comes from the composition root.
+    with pytest.raises(ConfigError, match=r"mobile_base\.backend: unknown backend 'sim'"):
+        create_mobile_base(MobileBaseConfig(backend="sim"))

@@ -10,12 +10,17 @@ import numpy as np
 import pytest
 
 from laserturret.config import Settings
-from laserturret.devices.metawear.client import create_imu
-from laserturret.devices.servo_bus import create_servo_bus
+from laserturret.devices.metawear.client import MetaWearImu
 from laserturret.geometry.trajectories import Trajectory, circle
 from laserturret.geometry.turret import TurretUnreachableError, UnreachableReason
 from laserturret.relloc.solver import RellocReason
-from laserturret.runtime.compose import build_pointing, build_solver_settings, build_turret
+from laserturret.runtime.compose import (
+    build_imu,
+    build_pointing,
+    build_servo_bus,
+    build_solver_settings,
+    build_turret,
+)
 from laserturret.runtime.relloc_session import run_relloc_session
 from laserturret.sim.metawear_board import MetaMotionR, ScriptedMotion
 
@@ -23,10 +28,10 @@ from laserturret.sim.metawear_board import MetaMotionR, ScriptedMotion
 async def test_unreachable_shape_is_refused_up_front() -> None:
     s = Settings()
     too_far = Trajectory(np.array([[1.0, 0.0, 0.0], [9.0, 0.0, 0.0]]), 50.0)
-    servos = create_servo_bus(s.servos)  # never started: nothing may be sent
+    servos = build_servo_bus(s.servos)  # never started: nothing may be sent
     with pytest.raises(TurretUnreachableError) as err:
         await run_relloc_session(
-            servos=servos, imu=create_imu(s.imu), turret=build_turret(s.turret),
+            servos=servos, imu=build_imu(s.imu), turret=build_turret(s.turret),
             pointing=build_pointing(s.body, s.pointing), trajectory=too_far,
             settings=build_solver_settings(s.relloc),
         )
@@ -40,8 +45,8 @@ async def test_rays_with_no_floor_point_are_refused_and_counted() -> None:
     # The user holds the arm up at a point above eye height: no floor point at all.
     board = MetaMotionR(ScriptedMotion.still(model.quat_pointing_at([3.0, 0.0, 3.0])),
                         realtime=True)
-    servos = create_servo_bus(s.servos)
-    imu = create_imu(s.imu, transport_factory=board.transport_factory)
+    servos = build_servo_bus(s.servos)
+    imu = MetaWearImu(s.imu, board.transport_factory)
     await servos.start()
     try:
         await imu.start()

@@ -29,7 +29,7 @@ from laserturret.devices.kobuki.codec import (
     encode_packet,
 )
 from laserturret.devices.kobuki.odometry import TICK_TO_M
-from laserturret.devices.mobile_base import create_mobile_base
+from laserturret.runtime.compose import build_mobile_base
 from laserturret.sim.kobuki import KobukiSim, Pacing, wheel_speeds_mps
 
 EMPTY = KobukiSimConfig(world=SimWorldConfig(walls_m=(), drops_m=()), start_timestamp_ms=65500)
@@ -212,7 +212,7 @@ async def test_unplug_breaks_the_port_and_replug_repoints_the_link(
 
 
 async def test_sim_backend_runs_in_real_time() -> None:
-    base = create_mobile_base(MobileBaseConfig(backend="sim"))
+    base = build_mobile_base(MobileBaseConfig(backend="sim"))
     await base.start()
     try:
         o = await base.next_odometry()

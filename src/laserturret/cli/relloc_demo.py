@@ -16,14 +16,14 @@ import sys
 
 from laserturret.cli import EXIT_NO_ANSWER, EXIT_OK, EXIT_USAGE
 from laserturret.config import Settings, load_settings
-from laserturret.devices.metawear.client import create_imu
-from laserturret.devices.servo_bus import create_servo_bus
+from laserturret.devices.metawear.client import MetaWearImu
 from laserturret.geometry.frames import wrap_angle
 from laserturret.geometry.turret import Unreachable
 from laserturret.relloc.participant import ParticipantParams
 from laserturret.runtime.compose import (
     build_infinity,
     build_pointing,
+    build_servo_bus,
     build_solver_settings,
     build_turret,
 )
@@ -70,8 +70,8 @@ async def _run(settings: Settings, params: ParticipantParams, seed: int) -> dict
     model = build_pointing(settings.body, settings.pointing)
     scenario = RellocScenario.make(model, params, seed, settings.trajectory.center_m)
     # The demo always drives the simulator, whatever backend the config names.
-    servos = create_servo_bus(settings.servos.model_copy(update={"backend": "sim"}))
-    imu = create_imu(settings.imu, transport_factory=scenario.board.transport_factory)
+    servos = build_servo_bus(settings.servos.model_copy(update={"backend": "sim"}))
+    imu = MetaWearImu(settings.imu, scenario.board.transport_factory)
     await servos.start()
     try:
         await imu.start()

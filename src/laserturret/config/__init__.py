@@ -32,8 +32,10 @@ from laserturret.config.geometry import (
     WallConfig,
 )
 from laserturret.config.imu import ImuConfig
+from laserturret.config.laser import LaserConfig
 from laserturret.config.mobile_base import MobileBaseConfig
 from laserturret.config.relloc import RellocConfig
+from laserturret.config.runtime import ParticipantConfig, RuntimeConfig, SimConfig
 from laserturret.config.servos import ServosConfig
 from laserturret.errors import ConfigError
 
@@ -46,12 +48,16 @@ __all__ = [
     "BodyConfig",
     "DwellConfig",
     "ImuConfig",
+    "LaserConfig",
     "LoopConfig",
     "MobileBaseConfig",
+    "ParticipantConfig",
     "PointingConfig",
     "RellocConfig",
+    "RuntimeConfig",
     "ServosConfig",
     "Settings",
+    "SimConfig",
     "TrajectoryConfig",
     "TurretConfig",
     "WallConfig",
@@ -88,6 +94,9 @@ class Settings(BaseSettings):
     servos: ServosConfig = ServosConfig()
     mobile_base: MobileBaseConfig = MobileBaseConfig()
     imu: ImuConfig = ImuConfig()
+    laser: LaserConfig = LaserConfig()
+    runtime: RuntimeConfig = RuntimeConfig()
+    sim: SimConfig = SimConfig()
 
     @classmethod
     def settings_customise_sources(

@@ -25,6 +25,16 @@ class WallConfig(Section):
         return self
 
 
+class MountConfig(Section):
+    """Where ``base_frame`` (the turret's pan axis, on the floor) sits on the mobile base:
+    ``x_m``/``y_m`` in the base's own frame (x forward, y left), ``yaw_deg`` the turret's
+    zero-pan direction relative to the base's forward axis."""
+
+    x_m: float = Field(0.0, ge=-1.0, le=1.0)
+    y_m: float = Field(0.0, ge=-1.0, le=1.0)
+    yaw_deg: float = Field(0.0, ge=-180.0, le=180.0)
+
+
 class TurretConfig(Section):
     """The pan-tilt turret (thesis 1.1) in ``base_frame``.
 
@@ -44,6 +54,7 @@ class TurretConfig(Section):
     max_range_m: float = Field(7.0, gt=0.0, description="no dot farther from the pan axis")
     servo: Literal["ax12", "mx64"] = Field("mx64", description="servo model for quantization")
     wall: WallConfig = WallConfig()
+    mount: MountConfig = MountConfig()
 
     @model_validator(mode="after")
     def _limits_ordered(self) -> TurretConfig:

@@ -34,11 +34,16 @@ Exceptions
 from __future__ import annotations
 
 import enum
-from collections.abc import AsyncIterator
+import time
+from collections.abc import AsyncIterator, Callable, Mapping
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
+from laserturret.devices.backends import resolve_backend
 from laserturret.geometry.frames import Quat
+
+if TYPE_CHECKING:
+    from laserturret.config.imu import ImuConfig
 
 
 class LinkState(enum.Enum):
@@ -147,3 +152,25 @@ class Imu(Protocol):
 
     async def read_battery(self) -> BatteryState:
         """Read the battery charge and voltage."""
+
+
+#: Hardware backends: name -> "module:factory" (the composition root adds ``sim``).
+BACKENDS: dict[str, str] = {
+    "metawear": "laserturret.devices.metawear.client:ble_imu",
+}
+
+
+def create_imu(
+    config: ImuConfig,
+    *,
+    clock_ns: Callable[[], int] = time.monotonic_ns,
+    backends: Mapping[str, str] = BACKENDS,
+) -> Imu:
+    """The IMU that ``config.backend`` names (not started).
+
+    Raises:
+        ConfigError: no backend of that name in ``backends``.
+    """
+    factory = resolve_backend("imu.backend", config.backend, backends)
+    imu: Imu = factory(config, clock_ns=clock_ns)
+    return imu

@@ -32,10 +32,12 @@ firmware), :class:`~laserturret.errors.DeviceTimeoutError` (no feedback in time)
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from enum import IntEnum, IntFlag
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
+
+from laserturret.devices.backends import resolve_backend
 
 if TYPE_CHECKING:
     from laserturret.config.mobile_base import MobileBaseConfig
@@ -198,17 +200,22 @@ class MobileBase(Protocol):
         """True while the link is up and feedback arrives."""
 
 
-def create_mobile_base(config: MobileBaseConfig, clock: Clock = time.monotonic_ns) -> MobileBase:
+#: Hardware backends: name -> "module:class" (the composition root adds ``sim``).
+BACKENDS: dict[str, str] = {
+    "kobuki": "laserturret.devices.kobuki.driver:KobukiDriver",
+}
+
+
+def create_mobile_base(
+    config: MobileBaseConfig,
+    clock: Clock = time.monotonic_ns,
+    backends: Mapping[str, str] = BACKENDS,
+) -> MobileBase:
     """The mobile base that ``config.backend`` names (not started).
 
-    ``kobuki`` is the driver on ``config.port``; ``sim`` is the same driver talking to a
-    simulated Kobuki on a pseudo-terminal, started and closed with it.
+    Raises:
+        ConfigError: no backend of that name in ``backends``.
     """
-    # Imported here: both backends import this module for its types.
-    if config.backend == "kobuki":
-        from laserturret.devices.kobuki.driver import KobukiDriver  # noqa: PLC0415
-
-        return KobukiDriver(config, config.port, clock=clock)
-    from laserturret.sim.kobuki import SimulatedKobukiBase  # noqa: PLC0415
-
-    return SimulatedKobukiBase(config, clock=clock)
+    cls = resolve_backend("mobile_base.backend", config.backend, backends)
+    base: MobileBase = cls(config, clock=clock)
+    return base

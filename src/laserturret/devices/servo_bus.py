@@ -28,13 +28,13 @@ Contract (every backend):
 
 from __future__ import annotations
 
-import importlib
+from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import Protocol, runtime_checkable
 
 from laserturret.config.servos import ServosConfig
-from laserturret.errors import ConfigError
+from laserturret.devices.backends import resolve_backend
 
 
 class BusState(StrEnum):
@@ -120,20 +120,18 @@ class ServoBus(Protocol):
         ...
 
 
-# Backend name -> "module:class"; imported only when chosen (python-can style registry).
+#: Hardware backends: name -> "module:class" (the composition root adds ``sim``).
 BACKENDS: dict[str, str] = {
     "dynamixel": "laserturret.devices.dynamixel.driver:DynamixelServoBus",
-    "sim": "laserturret.sim.servo_bus:SimulatedServoBus",
 }
 
 
-def create_servo_bus(config: ServosConfig) -> ServoBus:
-    """The backend named by ``config.backend``, not started yet."""
-    try:
-        target = BACKENDS[config.backend]
-    except KeyError:
-        raise ConfigError(f"servos.backend: unknown backend {config.backend!r}") from None
-    module, _, name = target.partition(":")
-    cls = getattr(importlib.import_module(module), name)
+def create_servo_bus(config: ServosConfig, backends: Mapping[str, str] = BACKENDS) -> ServoBus:
+    """The backend named by ``config.backend``, not started yet.
+
+    Raises:
+        ConfigError: no backend of that name in ``backends``.
+    """
+    cls = resolve_backend("servos.backend", config.backend, backends)
     bus: ServoBus = cls(config)
     return bus

@@ -2,13 +2,16 @@
 
 Geometry and relloc take plain frozen values (a :class:`Turret`, a :class:`PointingModel`,
 :class:`SolverSettings`); they never read config nor fall back to a default one. The
-functions here build them from the validated sections; :mod:`laserturret.runtime.system`
-builds the devices.
+functions here build them from the validated sections, and the device roles from the
+backend registries of ``devices/`` plus the simulated backends of
+:mod:`laserturret.runtime.simulated` (imported only when a ``sim`` backend is chosen).
 """
 
 from __future__ import annotations
 
 import math
+import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -19,7 +22,15 @@ from laserturret.config.geometry import (
     TrajectoryConfig,
     TurretConfig,
 )
+from laserturret.config.imu import ImuConfig
+from laserturret.config.laser import LaserConfig
+from laserturret.config.mobile_base import MobileBaseConfig
 from laserturret.config.relloc import RellocConfig
+from laserturret.config.servos import ServosConfig
+from laserturret.devices import imu as imu_role
+from laserturret.devices import laser as laser_role
+from laserturret.devices import mobile_base as base_role
+from laserturret.devices import servo_bus as servo_role
 from laserturret.geometry.dwell import Decimator, DwellDetector
 from laserturret.geometry.frames import quat_normalize, quat_tuple
 from laserturret.geometry.planes import Plane
@@ -111,3 +122,34 @@ def build_solver_settings(cfg: RellocConfig) -> SolverSettings:
 def build_pairing_buffer(cfg: RellocConfig) -> PairingBuffer:
     """A pairing buffer sized by ``[relloc] buffer_capacity`` and ``max_gap_s``."""
     return PairingBuffer(cfg.buffer_capacity, cfg.max_gap_s)
+
+
+# Each role's registry: the hardware backends of devices/ and the simulated composite.
+SERVO_BACKENDS = {**servo_role.BACKENDS,
+                  "sim": "laserturret.runtime.simulated:SimulatedServoBus"}
+MOBILE_BASE_BACKENDS = {**base_role.BACKENDS,
+                        "sim": "laserturret.runtime.simulated:SimulatedKobukiBase"}
+IMU_BACKENDS = {**imu_role.BACKENDS, "sim": "laserturret.runtime.simulated:SimulatedImu"}
+LASER_BACKENDS = {**laser_role.BACKENDS, "sim": "laserturret.runtime.simulated:SimulatedLaser"}
+
+
+def build_servo_bus(cfg: ServosConfig) -> servo_role.ServoBus:
+    """The servo bus of ``[servos]`` (not started)."""
+    return servo_role.create_servo_bus(cfg, SERVO_BACKENDS)
+
+
+def build_mobile_base(
+    cfg: MobileBaseConfig, clock: Callable[[], int] = time.monotonic_ns
+) -> base_role.MobileBase:
+    """The mobile base of ``[mobile_base]`` (not started)."""
+    return base_role.create_mobile_base(cfg, clock, MOBILE_BASE_BACKENDS)
+
+
+def build_imu(cfg: ImuConfig, clock_ns: Callable[[], int] = time.monotonic_ns) -> imu_role.Imu:
+    """The wrist IMU of ``[imu]`` (not started)."""
+    return imu_role.create_imu(cfg, clock_ns=clock_ns, backends=IMU_BACKENDS)
+
+
+def build_laser(cfg: LaserConfig, base: base_role.MobileBase | None) -> laser_role.Laser:
+    """The laser switch of ``[laser]`` (not started); ``base`` for the ``kobuki`` backend."""
+    return laser_role.create_laser(cfg, base=base, backends=LASER_BACKENDS)

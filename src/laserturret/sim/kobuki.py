@@ -28,7 +28,7 @@ import math
 import time
 from pathlib import Path
 
-from laserturret.config.mobile_base import KobukiSimConfig, MobileBaseConfig
+from laserturret.config.mobile_base import KobukiSimConfig
 from laserturret.devices.kobuki.codec import (
     BaseControl,
     BasicSensorData,
@@ -56,9 +56,8 @@ from laserturret.devices.kobuki.codec import (
     decode_commands,
     encode_packet,
 )
-from laserturret.devices.kobuki.driver import KobukiDriver
 from laserturret.devices.kobuki.odometry import TICK_TO_M, WHEELBASE_M
-from laserturret.devices.mobile_base import Clock, Pose2D
+from laserturret.devices.mobile_base import Pose2D
 from laserturret.log import get_logger
 from laserturret.sim.pty import Pty
 from laserturret.sim.world import World
@@ -394,28 +393,3 @@ class KobukiSim:
             self.packets_dropped += 1
         else:
             self.packets_sent += 1
-
-
-class SimulatedKobukiBase(KobukiDriver):
-    """The ``sim`` backend: the real driver talking to a real-time :class:`KobukiSim`."""
-
-    def __init__(self, config: MobileBaseConfig, clock: Clock = time.monotonic_ns) -> None:
-        super().__init__(config, "", clock=clock)
-        self.sim = KobukiSim(config.sim)
-
-    async def start(self) -> None:
-        """Start the simulator, then the driver on its pty."""
-        await self.sim.start()
-        self.port = self.sim.path
-        try:
-            await super().start()
-        except BaseException:
-            await self.sim.close()
-            raise
-
-    async def close(self) -> None:
-        """Close the driver (which stops the base), then the simulator."""
-        try:
-            await super().close()
-        finally:
-            await self.sim.close()

@@ -35,7 +35,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from laserturret.config.servos import ServosConfig
 from laserturret.devices.dynamixel.codec import (
     BROADCAST_ID,
     Inst,
@@ -51,9 +50,7 @@ from laserturret.devices.dynamixel.codec import (
     parse_sync_read,
     parse_sync_write,
 )
-from laserturret.devices.dynamixel.driver import DynamixelServoBus
-from laserturret.devices.dynamixel.profiles import Register, ServoProfile, get_profile
-from laserturret.devices.servo_bus import BusState, CommandResult, ServoBusStatus
+from laserturret.devices.dynamixel.profiles import Register, ServoProfile
 from laserturret.errors import FramingError
 from laserturret.log import get_logger
 from laserturret.sim.pty import Pty
@@ -619,54 +616,3 @@ class ThreadedSimServoBus:
     def __exit__(self, *exc: object) -> None:
         self._loop.call_soon_threadsafe(self._loop.stop)
         self._thread.join(THREAD_START_TIMEOUT_S)
-
-
-class SimulatedServoBus:
-    """The ``sim`` backend of :class:`~laserturret.devices.servo_bus.ServoBus`.
-
-    A :class:`SimServoBus` on a private pty (or at ``link``) with the real
-    :class:`~laserturret.devices.dynamixel.driver.DynamixelServoBus` talking to it, so
-    the simulated turret goes through the same bytes, SDK and threads as the real one.
-    Both run on the caller's event loop (the driver's SDK calls in its worker thread).
-    """
-
-    def __init__(self, config: ServosConfig, link: str | Path | None = None,
-                 faults: Faults | None = None,
-                 clock_ns: Callable[[], int] = time.monotonic_ns) -> None:
-        self.config = config
-        profile = get_profile(config.profile)
-        self.sim = SimServoBus(profile, ids=(config.pan.id, config.tilt.id), link=link,
-                               faults=faults, clock_ns=clock_ns,
-                               baud_bps=config.baud or profile.default_baud)
-        self.driver: DynamixelServoBus | None = None
-
-    async def start(self) -> None:
-        """Start the simulator, then the driver on its pty."""
-        await self.sim.start()
-        self.driver = DynamixelServoBus(self.config, port=self.sim.path)
-        try:
-            await self.driver.start()
-        except BaseException:
-            await self.sim.close()
-            raise
-
-    def command(self, pan_rad: float, tilt_rad: float, stamp_ns: int) -> CommandResult:
-        """See :meth:`DynamixelServoBus.command`."""
-        if self.driver is None:
-            return CommandResult(False, False, pan_rad, tilt_rad)
-        return self.driver.command(pan_rad, tilt_rad, stamp_ns)
-
-    def status(self) -> ServoBusStatus:
-        """See :meth:`DynamixelServoBus.status`."""
-        if self.driver is None:
-            return ServoBusStatus(BusState.IDLE, 0, 0, 0, 0, 0, 0, 0, None, None, None, 0, 0,
-                                  0, None)
-        return self.driver.status()
-
-    async def close(self) -> None:
-        """Close the driver (park, torque off), then the simulator."""
-        try:
-            if self.driver is not None:
-                await self.driver.close()
-        finally:
-            await self.sim.close()

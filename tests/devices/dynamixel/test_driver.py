@@ -14,9 +14,11 @@ import pytest
 from laserturret.config.servos import JointConfig, ServosConfig
 from laserturret.devices.dynamixel.driver import DynamixelServoBus, JointCalibration
 from laserturret.devices.dynamixel.profiles import AX12, MX64_P1, MX64_P2, PROFILES
-from laserturret.devices.servo_bus import BusState, ServoBus, create_servo_bus
+from laserturret.devices.servo_bus import BusState, ServoBus
 from laserturret.errors import ConfigError, DeviceInitError, DeviceNotFoundError
-from laserturret.sim.servo_bus import Faults, SimServoBus, SimulatedServoBus
+from laserturret.runtime.compose import build_servo_bus
+from laserturret.runtime.simulated import SimulatedServoBus
+from laserturret.sim.servo_bus import Faults, SimServoBus
 
 # 10 s of streaming at 50 Hz; each tick waits for its write, not for wall-clock time.
 STREAM_TICKS = 500
@@ -190,7 +192,7 @@ async def test_reopen_with_backoff_after_unplug(tmp_path: Path) -> None:
 
 
 async def test_config_backend_sim_is_a_servo_bus() -> None:
-    bus = create_servo_bus(ServosConfig(backend="sim", health_period_s=0.05))
+    bus = build_servo_bus(ServosConfig(backend="sim", health_period_s=0.05))
     assert isinstance(bus, SimulatedServoBus) and isinstance(bus, ServoBus)
     await bus.start()
     try:

@@ -24,9 +24,10 @@ from laserturret.devices.imu import (
     OrientationSample,
 )
 from laserturret.devices.metawear import codec
-from laserturret.devices.metawear.client import MetaWearImu, create_imu
+from laserturret.devices.metawear.client import MetaWearImu
 from laserturret.errors import DeviceError, DeviceInitError, DeviceIOError, DeviceNotFoundError
 from laserturret.geometry.frames import quat_from_yaw
+from laserturret.runtime.compose import build_imu
 from laserturret.sim.metawear_board import MMRL_MODULES, MetaMotionR, ScriptedMotion
 
 WAIT_S = 5.0
@@ -425,7 +426,7 @@ async def test_battery_needs_settings_revision_3() -> None:
 
 
 async def test_sim_backend_streams_in_real_time() -> None:
-    imu = create_imu(ImuConfig(backend="sim"))
+    imu = build_imu(ImuConfig(backend="sim"))
     await imu.start()
     async with asyncio.timeout(WAIT_S):
         sample = await anext(imu.samples())

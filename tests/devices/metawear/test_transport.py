@@ -8,8 +8,8 @@ import pytest
 from bleak import BleakScanner
 
 from laserturret.config.imu import ImuConfig
+from laserturret.devices.imu import create_imu
 from laserturret.devices.metawear import codec
-from laserturret.devices.metawear.client import create_imu
 from laserturret.devices.metawear.transport import BleakTransport, bleak_transport_factory
 from laserturret.errors import DeviceIOError, DeviceNotFoundError
 

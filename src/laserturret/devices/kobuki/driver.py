@@ -39,6 +39,7 @@ from laserturret.devices.kobuki.codec import (
     ExtraRequest,
     Feedback,
     FirmwareVersion,
+    GeneralPurposeOutput,
     GetControllerGain,
     HardwareVersion,
     InertialSensor,
@@ -100,6 +101,9 @@ RECOMMENDED_FIRMWARE = ((1, 1, 4), (1, 2, 0))
 EPS_V_MPS = 1e-4
 EPS_OMEGA_RADPS = 1e-4
 STOP = BaseControl(0, 0)
+#: The general-purpose output word at power-on: every external power rail on, digital
+#: outputs and LEDs off. The command rewrites the whole word, so the driver keeps it.
+GPO_POWER_RAILS = 0x00F0
 
 
 class LinkState(enum.Enum):
@@ -158,15 +162,16 @@ class KobukiDriver:
 
     Args:
         config: limits, watchdog and heading source.
-        port: serial device (``/dev/kobuki``, a pty path).
+        port: serial device (``/dev/kobuki``, a pty path); default ``config.port``.
         clock: time source for stamps and the watchdog; tests inject the simulator's.
     """
 
     def __init__(
-        self, config: MobileBaseConfig, port: str, *, clock: Clock = time.monotonic_ns
+        self, config: MobileBaseConfig, port: str | None = None, *,
+        clock: Clock = time.monotonic_ns,
     ) -> None:
         self._cfg = config
-        self.port = port
+        self.port = config.port if port is None else port
         self._clock = clock
         self._state = LinkState.CLOSED
         self._transport: asyncio.Transport | None = None
@@ -197,6 +202,7 @@ class KobukiDriver:
         self.handler_errors = 0
         self._failing = 0
         self._finder_totals = [0, 0, 0]
+        self._gpo = GPO_POWER_RAILS
 
     # --- MobileBase: state -------------------------------------------------------------
 
@@ -340,6 +346,21 @@ class KobukiDriver:
                                    reverse_only=bool(bump))
         _LOG.info("kobuki safety cleared", reverse_only=bool(bump))
 
+    def set_digital_output(self, channel: int, on: bool) -> bool:
+        """Set digital output ``channel`` (0..3), keeping the rest of the output word.
+
+        Returns whether the command went out (False while the link is down; the word is
+        kept and sent again with the next change).
+        """
+        if not 0 <= channel <= 3:
+            raise ValueError("channel must be 0..3")
+        bit = 1 << channel
+        self._gpo = (self._gpo | bit) if on else (self._gpo & ~bit)
+        if not self.connected:
+            return False
+        self._send(GeneralPurposeOutput(self._gpo))
+        return True
+
     async def next_odometry(self) -> Odometry:
         """Wait for the next odometry update.
 
@@ -447,7 +468,7 @@ class KobukiDriver:
         return True
 
     def _send(self, *items: BaseControl | RequestExtra | GetControllerGain
-              | SoundSequenceCommand) -> None:
+              | SoundSequenceCommand | GeneralPurposeOutput) -> None:
         t = self._transport
         if t is None or t.is_closing():
             return

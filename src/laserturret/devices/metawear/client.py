@@ -673,36 +673,14 @@ class MetaWearImu(Imu):
                   queue_dropped=s.queue_dropped, links=s.links)
 
 
-def create_imu(
-    config: ImuConfig,
-    *,
-    transport_factory: TransportFactory | None = None,
-    clock_ns: Callable[[], int] = time.monotonic_ns,
-) -> MetaWearImu:
-    """The IMU the config asks for: a BLE board, or the board emulator.
-
-    ``transport_factory`` overrides the choice (a scenario passes its own emulated
-    board's factory). Without it, ``backend = "sim"`` makes a real-time emulator that
-    holds a still pose; ``"metawear"`` scans for the configured board.
-    """
-    if transport_factory is None:
-        if config.backend == "metawear":
-            transport_factory = bleak_transport_factory(
-                address=config.address,
-                name=config.name,
-                adapter=config.adapter,
-                scan_timeout_s=config.scan_timeout_s,
-                connect_timeout_s=config.connect_timeout_s,
-                op_timeout_s=config.reply_timeout_s,
-            )
-        else:
-            # The device side lives in sim/; imported only when asked for, so the
-            # hardware path never loads the emulator.
-            from laserturret.sim.metawear_board import (  # noqa: PLC0415
-                MetaMotionR,
-                ScriptedMotion,
-            )
-
-            board = MetaMotionR(ScriptedMotion.still(), realtime=True)
-            transport_factory = board.transport_factory
+def ble_imu(config: ImuConfig, *, clock_ns: Callable[[], int] = time.monotonic_ns) -> MetaWearImu:
+    """The ``metawear`` backend: the configured board over BLE (bleak)."""
+    transport_factory = bleak_transport_factory(
+        address=config.address,
+        name=config.name,
+        adapter=config.adapter,
+        scan_timeout_s=config.scan_timeout_s,
+        connect_timeout_s=config.connect_timeout_s,
+        op_timeout_s=config.reply_timeout_s,
+    )
     return MetaWearImu(config, transport_factory, clock_ns=clock_ns)

@@ -10,7 +10,9 @@ import pytest
 
 from laserturret.config.mobile_base import GoalControlConfig
 from laserturret.devices.kobuki.codec import BaseControl
-from laserturret.devices.kobuki.control import (
+from laserturret.devices.mobile_base import Pose2D
+from laserturret.errors import SafetyError
+from laserturret.runtime.control import (
     PID,
     GoalController,
     Progress,
@@ -21,8 +23,6 @@ from laserturret.devices.kobuki.control import (
     thesis_move2goal,
     turn_to_heading,
 )
-from laserturret.devices.mobile_base import Pose2D
-from laserturret.errors import SafetyError
 
 from .conftest import RigFactory
 

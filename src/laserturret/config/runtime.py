@@ -1,0 +1,62 @@
+"""Configuration of the daemon: safety thresholds, relloc use, feedback, the service."""
+
+from __future__ import annotations
+
+from pydantic import Field
+
+from laserturret.config._model import Section
+
+
+class RuntimeConfig(Section):
+    """The daemon's safety envelope and timing (see ``docs/safety.md``)."""
+
+    stale_pointing_s: float = Field(
+        0.5, gt=0.0, le=5.0, description="no valid ray this long while steering: base stops"
+    )
+    loop_stall_s: float = Field(
+        0.2, gt=0.0, le=5.0, description="a tick this late: base stops, laser off, demo pauses"
+    )
+    relloc_attempts: int = Field(3, ge=1, le=20, description="tries before a demo aborts")
+    relloc_expiry_s: float = Field(
+        0.0, ge=0.0, description="an estimate expires after this long (0: held until replaced)"
+    )
+    goal_timeout_s: float = Field(120.0, gt=0.0, description="give up driving after this")
+    range_turn_margin_deg: float = Field(
+        10.0, ge=0.0, le=60.0,
+        description="a target outside the pan range: turn until it is this far inside",
+    )
+    reconnect_timeout_s: float = Field(
+        30.0, gt=0.0, description="a device lost longer than this aborts the demo"
+    )
+    shutdown_timeout_s: float = Field(
+        2.0, gt=0.0, le=30.0, description="SIGINT/SIGTERM: everything safe within this"
+    )
+    status_interval_s: float = Field(0.2, gt=0.0, description="terminal status line period")
+
+
+class ParticipantConfig(Section):
+    """The simulated person of the default (simulated) configuration.
+
+    Angles in degrees, times in seconds. ``aim_bias_deg`` is the RMS of the person's
+    systematic pointing error (the thesis' feedback experiment: about 0.5 m at 2 m
+    without feedback); ``correction_gain`` how fast they steer the visible dot onto
+    what they mean (1/s).
+    """
+
+    stand_min_m: float = Field(2.0, gt=0.5, description="from the relloc shape's centre")
+    stand_max_m: float = Field(3.5, gt=0.5)
+    height_min_m: float = Field(1.60, gt=1.0, lt=2.5)
+    height_max_m: float = Field(1.95, gt=1.0, lt=2.5)
+    lag_s: float = Field(0.1, ge=-1.0, le=2.0, description="trails the dot by this")
+    noise_deg: float = Field(1.5, ge=0.0, le=20.0)
+    aim_bias_deg: float = Field(6.0, ge=0.0, le=30.0)
+    reaction_s: float = Field(0.35, ge=0.0, le=3.0, description="visual reaction delay")
+    correction_gain: float = Field(2.5, ge=0.0, le=20.0)
+    goal_min_m: float = Field(1.2, gt=0.0, description="the goal, from the robot's start")
+    goal_max_m: float = Field(2.5, gt=0.0)
+
+
+class SimConfig(Section):
+    """The simulated world of the default configuration."""
+
+    participant: ParticipantConfig = ParticipantConfig()

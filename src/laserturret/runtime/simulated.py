@@ -1,0 +1,150 @@
+"""The ``sim`` backends: each real driver paired with the simulator it talks to.
+
+These composites belong to the composition root, not to ``devices/`` (which never
+imports ``sim/``) nor to ``sim/`` (which holds the device side only). Each is the real
+driver (dynamixel-sdk, pyserial-asyncio-fast, the MetaWear client) on the simulator's
+pty or GATT transport, so a simulated run goes through the same bytes as the robot; the
+simulator stays reachable as ``.sim`` / ``.board`` / ``.diode`` for the scene's truth.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from laserturret.config.imu import ImuConfig
+from laserturret.config.laser import LaserConfig
+from laserturret.config.mobile_base import MobileBaseConfig
+from laserturret.config.servos import ServosConfig
+from laserturret.devices.dynamixel.driver import DynamixelServoBus
+from laserturret.devices.dynamixel.profiles import get_profile
+from laserturret.devices.kobuki.driver import KobukiDriver
+from laserturret.devices.metawear.client import MetaWearImu
+from laserturret.devices.mobile_base import Clock
+from laserturret.devices.servo_bus import BusState, CommandResult, ServoBusStatus
+from laserturret.sim.kobuki import KobukiSim
+from laserturret.sim.laser import SimLaserDiode
+from laserturret.sim.metawear_board import MetaMotionR, ScriptedMotion
+from laserturret.sim.servo_bus import Faults, SimServoBus
+
+#: The ``sim`` entry of each role's backend registry.
+SIM_SERVO_BUS = "laserturret.runtime.simulated:SimulatedServoBus"
+SIM_MOBILE_BASE = "laserturret.runtime.simulated:SimulatedKobukiBase"
+SIM_IMU = "laserturret.runtime.simulated:SimulatedImu"
+SIM_LASER = "laserturret.runtime.simulated:SimulatedLaser"
+
+
+class SimulatedServoBus:
+    """The ``sim`` servo bus: :class:`SimServoBus` on a private pty (or at ``link``) with
+    the real :class:`DynamixelServoBus` talking to it, both on the caller's loop (the
+    driver's SDK calls in its worker thread)."""
+
+    def __init__(self, config: ServosConfig, link: str | Path | None = None,
+                 faults: Faults | None = None,
+                 clock_ns: Callable[[], int] = time.monotonic_ns) -> None:
+        self.config = config
+        profile = get_profile(config.profile)
+        self.sim = SimServoBus(profile, ids=(config.pan.id, config.tilt.id), link=link,
+                               faults=faults, clock_ns=clock_ns,
+                               baud_bps=config.baud or profile.default_baud)
+        self.driver: DynamixelServoBus | None = None
+
+    async def start(self) -> None:
+        """Start the simulator, then the driver on its pty."""
+        await self.sim.start()
+        self.driver = DynamixelServoBus(self.config, port=self.sim.path)
+        try:
+            await self.driver.start()
+        except BaseException:
+            await self.sim.close()
+            raise
+
+    def command(self, pan_rad: float, tilt_rad: float, stamp_ns: int) -> CommandResult:
+        """See :meth:`DynamixelServoBus.command`."""
+        if self.driver is None:
+            return CommandResult(False, False, pan_rad, tilt_rad)
+        return self.driver.command(pan_rad, tilt_rad, stamp_ns)
+
+    def status(self) -> ServoBusStatus:
+        """See :meth:`DynamixelServoBus.status`."""
+        if self.driver is None:
+            return ServoBusStatus(BusState.IDLE, 0, 0, 0, 0, 0, 0, 0, None, None, None, 0, 0,
+                                  0, None)
+        return self.driver.status()
+
+    async def close(self) -> None:
+        """Close the driver (park, torque off), then the simulator."""
+        try:
+            if self.driver is not None:
+                await self.driver.close()
+        finally:
+            await self.sim.close()
+
+
+class SimulatedKobukiBase(KobukiDriver):
+    """The ``sim`` mobile base: the real driver talking to a real-time :class:`KobukiSim`."""
+
+    def __init__(self, config: MobileBaseConfig, clock: Clock = time.monotonic_ns) -> None:
+        super().__init__(config, "", clock=clock)
+        self.sim = KobukiSim(config.sim)
+
+    async def start(self) -> None:
+        """Start the simulator, then the driver on its pty."""
+        await self.sim.start()
+        self.port = self.sim.path
+        try:
+            await super().start()
+        except BaseException:
+            await self.sim.close()
+            raise
+
+    async def close(self) -> None:
+        """Close the driver (which stops the base), then the simulator."""
+        try:
+            await super().close()
+        finally:
+            await self.sim.close()
+
+
+class SimulatedImu(MetaWearImu):
+    """The ``sim`` IMU: the real MetaWear client on a real-time board emulator.
+
+    The board holds still until a scene gives it an orientation source (``board.source``).
+    """
+
+    def __init__(self, config: ImuConfig, *, clock_ns: Callable[[], int] = time.monotonic_ns
+                 ) -> None:
+        self.board = MetaMotionR(ScriptedMotion.still(), realtime=True)
+        super().__init__(config, self.board.transport_factory, clock_ns=clock_ns)
+
+
+class SimulatedLaser:
+    """The ``sim`` laser: a :class:`SimLaserDiode` switched directly."""
+
+    def __init__(self, config: LaserConfig, **_: Any) -> None:
+        self.config = config
+        self.diode = SimLaserDiode()
+
+    @property
+    def switchable(self) -> bool:
+        """Yes."""
+        return True
+
+    @property
+    def is_on(self) -> bool:
+        """The diode's state."""
+        return self.diode.on
+
+    async def start(self) -> None:
+        """Off."""
+        self.diode.switch(False)
+
+    def set(self, on: bool) -> None:
+        """Switch the diode."""
+        self.diode.switch(on)
+
+    async def close(self) -> None:
+        """Off."""
+        self.diode.switch(False)
