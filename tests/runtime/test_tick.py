@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from laserturret.runtime import tick as tick_module
 from laserturret.runtime.tick import Ticker
 
 
@@ -51,10 +52,15 @@ async def test_stall_skips_missed_ticks_without_burst() -> None:
     assert (stats.ticks, stats.overruns) == (6, 2)
 
 
-async def test_real_loop_clock_by_default() -> None:
-    ticker = Ticker(1000.0)
-    indices = [k.index async for k in ticker.run(3)]
-    assert len(indices) == 3 and indices == sorted(set(indices))
+async def test_default_clock_is_perf_counter(monkeypatch: pytest.MonkeyPatch) -> None:
+    # The lateness figure must come from perf_counter, not the loop clock (1 ms under
+    # uvloop): patch it and see the ticker follow it.
+    t = FakeTime()
+    monkeypatch.setattr(tick_module.time, "perf_counter", t.clock)
+    ticker = Ticker(50.0, sleep=t.sleep)
+    ticks = [k async for k in ticker.run(3)]
+    assert ticks[0].deadline_s == pytest.approx(100.0)
+    assert ticks[2].deadline_s == pytest.approx(100.04)
 
 
 def test_rate_must_be_positive() -> None:

@@ -23,7 +23,9 @@ class GoalControlConfig(Section):
     angular_kp: float = Field(2.0, ge=0.0, description="1/s, on the heading error")
     angular_ki: float = Field(0.0, ge=0.0)
     angular_kd: float = Field(0.0, ge=0.0)
-    tolerance_m: float = Field(0.2, gt=0.0, le=2.0, description="goal reached within this")
+    tolerance_m: float = Field(
+        0.03, gt=0.0, le=2.0, description="goal reached within this (the thesis: 0.2)"
+    )
     waypoint_tolerance_m: float = Field(
         0.1, gt=0.0, le=2.0, description="intermediate trajectory point passed within this"
     )

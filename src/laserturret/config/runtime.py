@@ -48,7 +48,7 @@ class ParticipantConfig(Section):
     height_min_m: float = Field(1.60, gt=1.0, lt=2.5)
     height_max_m: float = Field(1.95, gt=1.0, lt=2.5)
     lag_s: float = Field(0.1, ge=-1.0, le=2.0, description="trails the dot by this")
-    noise_deg: float = Field(1.5, ge=0.0, le=20.0)
+    noise_deg: float = Field(0.5, ge=0.0, le=20.0, description="RMS of the arm's sway")
     aim_bias_deg: float = Field(6.0, ge=0.0, le=30.0)
     reaction_s: float = Field(0.35, ge=0.0, le=3.0, description="visual reaction delay")
     correction_gain: float = Field(2.5, ge=0.0, le=20.0)

@@ -15,6 +15,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from laserturret.config import Settings
 from laserturret.config.geometry import (
     BodyConfig,
     DwellConfig,
@@ -32,13 +33,14 @@ from laserturret.devices import laser as laser_role
 from laserturret.devices import mobile_base as base_role
 from laserturret.devices import servo_bus as servo_role
 from laserturret.geometry.dwell import Decimator, DwellDetector
-from laserturret.geometry.frames import quat_normalize, quat_tuple
+from laserturret.geometry.frames import Pose4, quat_normalize, quat_tuple
 from laserturret.geometry.planes import Plane
 from laserturret.geometry.pointing import BodyMeasures, PointingModel
 from laserturret.geometry.trajectories import Trajectory, infinity
-from laserturret.geometry.turret import JointLimits, Turret
+from laserturret.geometry.turret import JointAngles, JointLimits, Turret
 from laserturret.relloc.pairing import PairingBuffer
 from laserturret.relloc.solver import SolverSettings
+from laserturret.runtime.robot import Devices, Models
 
 
 def build_turret(cfg: TurretConfig) -> Turret:
@@ -153,3 +155,58 @@ def build_imu(cfg: ImuConfig, clock_ns: Callable[[], int] = time.monotonic_ns) -
 def build_laser(cfg: LaserConfig, base: base_role.MobileBase | None) -> laser_role.Laser:
     """The laser switch of ``[laser]`` (not started); ``base`` for the ``kobuki`` backend."""
     return laser_role.create_laser(cfg, base=base, backends=LASER_BACKENDS)
+
+
+def build_mount(cfg: TurretConfig) -> Pose4:
+    """``base_frame`` in the mobile base's frame, from ``[turret.mount]``."""
+    m = cfg.mount
+    return Pose4(m.x_m, m.y_m, 0.0, math.radians(m.yaw_deg))
+
+
+def build_daemon_turret(turret: TurretConfig, servos: ServosConfig) -> Turret:
+    """The turret whose joint limits are the tighter of ``[turret]`` and the servos' soft
+    limits, so the envelope never admits a target the bus would clamp (and so miss)."""
+    t = build_turret(turret)
+    lim = t.limits
+    limits = JointLimits(
+        max(lim.pan_min_rad, math.radians(servos.pan.min_deg)),
+        min(lim.pan_max_rad, math.radians(servos.pan.max_deg)),
+        max(lim.tilt_min_rad, math.radians(servos.tilt.min_deg)),
+        min(lim.tilt_max_rad, math.radians(servos.tilt.max_deg)),
+    )
+    return Turret(height_m=t.height_m, offset_m=t.offset_m, limits=limits,
+                  max_range_m=t.max_range_m, servo=turret.servo, wall=t.wall)
+
+
+def build_models(settings: Settings) -> Models:
+    """Everything the robot computes with, from the whole configuration."""
+    turret = build_daemon_turret(settings.turret, settings.servos)
+    return Models(
+        turret=turret,
+        pointing=build_pointing(settings.body, settings.pointing),
+        mount=build_mount(settings.turret),
+        relloc_shape=build_infinity(settings.trajectory),
+        solver=build_solver_settings(settings.relloc),
+        dwell_samples=settings.dwell.samples,
+        dwell_threshold_m=settings.dwell.threshold_m,
+        decimation_m=settings.dwell.decimation_m,
+        base_config=settings.mobile_base,
+        runtime=settings.runtime,
+        rate_hz=settings.loop.rate_hz,
+        wall=turret.wall if turret.wall is not None else Plane.make(
+            settings.turret.wall.point_m, settings.turret.wall.normal),
+        park=JointAngles(math.radians(settings.servos.pan.park_deg),
+                         math.radians(settings.servos.tilt.park_deg)),
+    )
+
+
+def build_devices(settings: Settings, clock_ns: Callable[[], int] = time.monotonic_ns
+                  ) -> Devices:
+    """The four device roles of ``settings`` (not started)."""
+    base = build_mobile_base(settings.mobile_base, clock_ns)
+    return Devices(
+        servos=build_servo_bus(settings.servos),
+        base=base,
+        imu=build_imu(settings.imu, clock_ns),
+        laser=build_laser(settings.laser, base),
+    )

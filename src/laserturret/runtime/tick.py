@@ -1,8 +1,9 @@
 """The fixed-rate tick: absolute deadlines, skipped (not burst) overruns, lateness stats.
 
-The tick schedules on, and measures lateness with, the event loop's clock
-(``loop.time()``, seconds) or an injected one. Under uvloop that clock has millisecond
-resolution: fine for scheduling, so the lateness figures are only good to ~1 ms there.
+Deadlines and lateness are on ``time.perf_counter`` (or an injected clock), not on the
+event loop's clock: uvloop's ``loop.time()`` has millisecond resolution, which would
+hide exactly the sub-millisecond lateness the figure is for. The wait itself is the
+loop's ``asyncio.sleep``; its rounding shows up, honestly, as lateness.
 """
 
 from __future__ import annotations
@@ -54,12 +55,12 @@ class Ticker:
         clock: Callable[[], float] | None = None,
         sleep: Callable[[float], Awaitable[None]] = asyncio.sleep,
     ) -> None:
-        """``clock`` (seconds; the running loop's ``time()`` by default) and ``sleep``
-        are injectable so that tests drive time instead of waiting for it."""
+        """``clock`` (seconds; ``time.perf_counter`` by default) and ``sleep`` are
+        injectable so that tests drive time instead of waiting for it."""
         if not rate_hz > 0.0:
             raise ValueError("rate_hz must be positive")
         self.period_s = 1.0 / rate_hz
-        self._clock = clock
+        self._clock = clock if clock is not None else time.perf_counter
         self._sleep = sleep
         self.overruns = 0
         self.ticks = 0
@@ -67,7 +68,7 @@ class Ticker:
 
     async def run(self, count: int | None = None) -> AsyncIterator[Tick]:
         """Tick ``count`` times (forever when ``None``); the first tick is immediate."""
-        clock = self._clock or asyncio.get_running_loop().time
+        clock = self._clock
         deadline = clock()
         index = 0
         while count is None or self.ticks < count:

@@ -1,0 +1,102 @@
+"""``laserturret run DEMO``: the daemon, on the simulated world or on the robot.
+
+Exit codes: 0 the demo succeeded, or a clean stop by SIGINT/SIGTERM; 2 bad usage or
+configuration; 3 a device failed to start, or the demo could not reach its end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import signal
+import sys
+from typing import Any
+
+from laserturret.cli import EXIT_NO_ANSWER, EXIT_OK, EXIT_USAGE
+from laserturret.config import Settings, load_settings
+from laserturret.errors import DeviceError
+from laserturret.runtime.daemon import DEMO_NAMES, Daemon, RunOptions, RunReport
+from laserturret.runtime.loop import run as run_on_loop
+from laserturret.runtime.world import WorldError
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add ``run``."""
+    p = sub.add_parser("run", help="run a demo: the daemon (simulated with the default config)")
+    p.add_argument("demo", choices=DEMO_NAMES, help="the demo to run")
+    p.add_argument("--seed", type=int, default=1,
+                   help="simulated world: where the person stands and what they mean")
+    p.add_argument("--wall", action="store_true",
+                   help="follow-arm: the dot on the configured wall ([turret.wall])")
+    p.add_argument("--shape", choices=("infinity", "circle"), default="infinity",
+                   help="draw: the shape")
+    p.add_argument("--loops", type=int, default=1, help="draw: how many times")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    if args.seed < 0 or args.loops < 1:
+        print("laserturret: run: --seed must be >= 0 and --loops >= 1", file=sys.stderr)
+        return EXIT_USAGE
+    settings = load_settings(args.config)
+    options = RunOptions(args.demo, args.seed, args.wall, args.shape, args.loops)
+    try:
+        report = run_on_loop(_main(settings, options, status=not args.json and sys.stderr.isatty()),
+                             settings.loop.event_loop)
+    except WorldError as err:
+        print(f"laserturret: run: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    except DeviceError as err:
+        print(f"laserturret: run: a device failed to start: {err}", file=sys.stderr)
+        return EXIT_NO_ANSWER
+    summary = report.as_dict()
+    if args.json:
+        print(json.dumps(summary, allow_nan=False))
+    else:
+        _print_summary(summary)
+    return EXIT_OK if report.success or report.interrupted else EXIT_NO_ANSWER
+
+
+async def _main(settings: Settings, options: RunOptions, *, status: bool) -> RunReport:
+    daemon = Daemon(settings, options)
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, stop.set)
+    status_task = (asyncio.ensure_future(_status_line(daemon, settings.runtime.status_interval_s))
+                   if status else None)
+    try:
+        return await daemon.run(stop)
+    finally:
+        if status_task is not None:
+            status_task.cancel()
+            print(file=sys.stderr)
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.remove_signal_handler(sig)
+
+
+async def _status_line(daemon: Daemon, interval_s: float) -> None:
+    """The live line on a terminal: phase, relloc, distance to the goal."""
+    while True:
+        await asyncio.sleep(interval_s)
+        robot, machine = daemon.robot, daemon.machine
+        phase = machine.state.value if machine is not None else "starting"
+        parts = [f"{phase:<28}"]
+        if robot.beam.on:
+            parts.append("beam on ")
+        else:
+            parts.append("beam off")
+        holds = ",".join(h.value for h in robot.holds)
+        if holds:
+            parts.append(f"held: {holds}")
+        drive = robot.goal_distance_m()
+        if drive is not None:
+            parts.append(f"to goal {drive:5.2f} m")
+        print("\r" + "  ".join(parts)[:100].ljust(100), end="", file=sys.stderr, flush=True)
+
+
+def _print_summary(summary: dict[str, Any]) -> None:
+    for key, value in summary.items():
+        print(f"{key:26s} {value}")

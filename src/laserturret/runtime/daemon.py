@@ -1,0 +1,249 @@
+"""``laserturret run DEMO``: build the robot from the config, run one demo, shut down safely.
+
+The same code runs on a laptop (every device simulated, a simulated world around them)
+and on the robot as a systemd service (real devices): only the config differs. A stop
+request (SIGINT/SIGTERM in the CLI) in any phase ends the demo; then the base is
+stopped, the beam switched off, the turret parked and every device closed within
+``runtime.shutdown_timeout_s``, and the last log event is ``shutdown``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+import time
+from collections.abc import Callable, Coroutine
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from laserturret.config import Settings
+from laserturret.geometry.trajectories import Trajectory, circle
+from laserturret.log import get_logger
+from laserturret.runtime.compose import build_devices, build_infinity, build_models
+from laserturret.runtime.demos import (
+    draw,
+    follow_arm,
+    follow_trajectory,
+    go_to_goal,
+    relloc_mark,
+)
+from laserturret.runtime.demos.common import DemoOutcome
+from laserturret.runtime.demos.machine import StateMachine, Transition
+from laserturret.runtime.robot import DemoAborted, Robot, ShutdownReport
+from laserturret.runtime.systemd import Notifier
+from laserturret.runtime.world import SimTruth, SimWorld, build_world, simulated
+
+_LOG = get_logger("runtime.daemon")
+
+#: The demos, by the name ``laserturret run`` takes.
+DEMO_NAMES = ("relloc-mark", "follow-arm", "go-to-goal", "follow-trajectory", "draw")
+
+
+@dataclass(frozen=True, slots=True)
+class RunOptions:
+    """What ``laserturret run`` was asked for beyond the config."""
+
+    demo: str
+    seed: int = 1
+    wall: bool = False
+    shape: str = "infinity"
+    loops: int = 1
+
+
+@dataclass
+class RunReport:
+    """The summary of one run (``--json`` prints :meth:`as_dict`)."""
+
+    demo: str
+    success: bool
+    interrupted: bool
+    reason: str
+    shutdown: ShutdownReport | None
+    figures: dict[str, Any] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        """A JSON-safe dict (non-finite numbers become null)."""
+        out: dict[str, Any] = {"demo": self.demo, "success": self.success,
+                               "interrupted": self.interrupted, "reason": self.reason}
+        out.update(self.figures)
+        if self.shutdown is not None:
+            out["shutdown"] = {"base_stopped": self.shutdown.base_stopped,
+                               "laser_off": self.shutdown.laser_off,
+                               "turret_parked": self.shutdown.turret_parked}
+        safe: dict[str, Any] = _json_safe(out)
+        return safe
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, float | np.floating):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {str(k): _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_json_safe(v) for v in value]
+    return value
+
+
+def draw_shape(settings: Settings, shape: str) -> Trajectory:
+    """The shape ``draw`` draws, centred on the relloc shape's centre."""
+    t = settings.trajectory
+    if shape == "circle":
+        return circle(t.center_m, t.size_m / 2.0, t.duration_s, t.rate_hz)
+    return build_infinity(t)
+
+
+def _demo_coroutine(robot: Robot, options: RunOptions, settings: Settings,
+                    transitions: list[Transition]
+                    ) -> tuple[StateMachine[Any], Coroutine[Any, Any, DemoOutcome]]:
+    listen: list[Callable[[Transition], None]] = [transitions.append]
+    if options.demo == "go-to-goal":
+        m1 = StateMachine("go-to-goal", go_to_goal.State.WAIT_BUTTON, go_to_goal.TRANSITIONS,
+                          listeners=listen)
+        return m1, go_to_goal.run(robot, m1)
+    if options.demo == "follow-trajectory":
+        m2 = StateMachine("follow-trajectory", follow_trajectory.State.WAIT_BUTTON,
+                          follow_trajectory.TRANSITIONS, listeners=listen)
+        return m2, follow_trajectory.run(robot, m2)
+    if options.demo == "relloc-mark":
+        m3 = StateMachine("relloc-mark", relloc_mark.State.WAIT_BUTTON,
+                          relloc_mark.TRANSITIONS, listeners=listen)
+        return m3, relloc_mark.run(robot, m3)
+    if options.demo == "follow-arm":
+        m4 = StateMachine("follow-arm", follow_arm.State.WAIT_BUTTON, follow_arm.TRANSITIONS,
+                          listeners=listen)
+        return m4, follow_arm.run(robot, m4, wall=options.wall)
+    m5 = StateMachine("draw", draw.State.DRAWING, draw.TRANSITIONS, listeners=listen)
+    return m5, draw.run(robot, m5, shape=draw_shape(settings, options.shape),
+                        loops=options.loops)
+
+
+class Daemon:
+    """One run of one demo on one robot (see the module docstring).
+
+    Build it, then ``await run(stop)``; ``stop`` is set by the signal handlers.
+    Construction builds the devices (not started) and, when they are all simulated, the
+    world around them.
+    """
+
+    def __init__(self, settings: Settings, options: RunOptions, *,
+                 notifier: Notifier | None = None) -> None:
+        if options.demo not in DEMO_NAMES:
+            raise ValueError(f"unknown demo {options.demo!r}")
+        self.settings = settings
+        self.options = options
+        self.devices = build_devices(settings)
+        self.models = build_models(settings)
+        self.world: SimWorld | None = (
+            build_world(settings, self.devices, options.demo, options.seed, wall=options.wall)
+            if simulated(self.devices) else None)
+        self.truth = SimTruth(self.world) if self.world is not None else None
+        self.robot = Robot(self.devices, self.models, notifier=notifier or Notifier())
+        self.transitions: list[Transition] = []
+        self.machine: StateMachine[Any] | None = None
+
+    async def run(self, stop: asyncio.Event) -> RunReport:
+        """Start the devices, run the demo until it ends or ``stop`` is set, shut down.
+
+        Raises:
+            DeviceError: a device did not start (nothing is left running).
+        """
+        started = time.monotonic()
+        await self.robot.start()
+        tasks: list[asyncio.Task[Any]] = []
+        outcome: DemoOutcome | None = None
+        interrupted = False
+        reason = ""
+        shutdown: ShutdownReport | None = None
+        try:
+            if self.world is not None:
+                self.world.start()
+            machine, coroutine = _demo_coroutine(self.robot, self.options, self.settings,
+                                                 self.transitions)
+            self.machine = machine
+            if self.truth is not None:
+                machine.add_listener(self.truth.on_transition)
+            tick = asyncio.ensure_future(self.robot.run())
+            demo = asyncio.ensure_future(coroutine)
+            stopper = asyncio.ensure_future(stop.wait())
+            tasks = [tick, demo, stopper]
+            await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+            if demo.done():
+                try:
+                    outcome = demo.result()
+                    reason = outcome.reason
+                except DemoAborted as err:
+                    reason = str(err)
+                    _LOG.error("demo aborted", reason=reason)
+            elif tick.done():
+                reason = f"the tick stopped: {tick.exception()!r}"
+                _LOG.error("tick died", error=reason)
+            else:
+                interrupted = True
+                reason = "stopped by signal"
+        finally:
+            for t in tasks:
+                t.cancel()
+            for t in tasks:
+                with contextlib.suppress(asyncio.CancelledError, Exception):
+                    await t
+            if self.world is not None:
+                await self.world.close()
+            shutdown = await self._shutdown()
+        figures = self._figures(outcome, time.monotonic() - started)
+        success = outcome is not None and outcome.success
+        return RunReport(self.options.demo, success, interrupted, reason, shutdown, figures)
+
+    async def _shutdown(self) -> ShutdownReport:
+        try:
+            async with asyncio.timeout(self.settings.runtime.shutdown_timeout_s):
+                report = await self.robot.close()
+        except TimeoutError:
+            _LOG.error("shutdown timed out")
+            report = ShutdownReport(False, False, False)
+        _LOG.info("shutdown", base_stopped=report.base_stopped, laser_off=report.laser_off,
+                  turret_parked=report.turret_parked)
+        return report
+
+    def _figures(self, outcome: DemoOutcome | None, total_s: float) -> dict[str, Any]:
+        robot = self.robot
+        stats = robot.tick_stats()
+        lat = np.asarray(robot.counters.imu_to_command_ns, dtype=np.float64) / 1e6
+        fig: dict[str, Any] = {
+            "phases_s": self.machine.phases_s() if self.machine is not None else {},
+            "total_s": round(total_s, 3),
+            "states": [t.new for t in self.transitions],
+            "tick_overruns": stats.overruns,
+            "tick_lateness_p99_ms": round(stats.lateness_p99_ms, 3),
+            "loop_stalls": robot.counters.stalls,
+            "base_holds": dict(robot.counters.holds),
+            "imu_to_command_p50_ms": round(float(np.percentile(lat, 50)), 3) if len(lat) else None,
+            "imu_to_command_p99_ms": round(float(np.percentile(lat, 99)), 3) if len(lat) else None,
+            "cues": [c.value for c in robot.feedback.history],
+            "simulated": self.world is not None,
+        }
+        if outcome is None:
+            return fig
+        r = outcome.relloc
+        fig.update({
+            "relloc_accepted": None if r is None else r.accepted,
+            "relloc_attempts": outcome.relloc_attempts,
+            "relloc_residual_deg": None if r is None else round(r.residual_deg, 3),
+            "relloc_lag_s": None if r is None else round(r.lag_s, 3),
+            "relloc_pairs": None if r is None else r.n_pairs,
+        })
+        if self.truth is not None:
+            fig.update(self.truth.relloc_errors(r))
+        if outcome.goal_odom is not None:
+            fig["goal_odom_m"] = [round(v, 4) for v in outcome.goal_odom]
+        if outcome.drive is not None:
+            fig["base_stop_error_m"] = round(outcome.drive.distance_m, 4)
+            fig["drive_s"] = round(outcome.drive.elapsed_s, 3)
+            if self.truth is not None:
+                fig["goal_error_m"] = self.truth.goal_error_m(outcome)
+        if outcome.path_odom:
+            fig["path_points"] = len(outcome.path_odom)
+        fig.update(outcome.figures)
+        return fig

@@ -1,0 +1,641 @@
+"""One robot: its devices, its frames and the 50 Hz tick that keeps the beam and the base safe.
+
+Each tick (``runtime.rate_hz``), in this order:
+
+1. the loop-stall check (a tick later than ``runtime.loop_stall_s``: base held, beam off);
+2. odometry into the frame tree; device health (a lost link holds the base, beam off);
+3. the newest IMU sample -> pointing ray -> floor (or wall) point in ``human``; stale
+   pointing while the user steers holds the base;
+4. the running demo's per-tick hooks (dwell, shape playback, the dot following the arm);
+5. the laser target -> the turret's current ``base_frame`` -> the safety envelope -> IK
+   -> ``ServoBus.command`` and the beam on, or the beam off and the turret holding;
+6. the systemd watchdog.
+
+Everything that waits (relloc solves, BLE writes, driving) runs beside the tick, never
+in it. There is no module-level state: one :class:`Robot` per robot, one user's frame
+per relloc estimate, so several robots can share one user's bracelet stream later.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+import time
+from collections import deque
+from collections.abc import Awaitable, Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from laserturret.config.mobile_base import MobileBaseConfig
+from laserturret.config.runtime import RuntimeConfig
+from laserturret.devices.feedback import Cue, UserFeedback
+from laserturret.devices.imu import Imu, LinkState
+from laserturret.devices.laser import Laser
+from laserturret.devices.mobile_base import MobileBase, Pose2D
+from laserturret.devices.servo_bus import BusState, ServoBus
+from laserturret.errors import DeviceError, LaserturretError, SafetyError
+from laserturret.geometry.dwell import DwellDetector
+from laserturret.geometry.frames import Pose4
+from laserturret.geometry.planes import FLOOR, Plane
+from laserturret.geometry.pointing import Miss, PointingModel, Ray
+from laserturret.geometry.trajectories import Trajectory
+from laserturret.geometry.turret import JointAngles, Turret
+from laserturret.log import get_logger
+from laserturret.relloc.pairing import NS_PER_S, PairingBuffer
+from laserturret.relloc.solver import RellocResult, SolverSettings, submit_solve
+from laserturret.runtime import control
+from laserturret.runtime.safety import BaseStop, BeamEnvelope, BeamRefusal, BeamRefused
+from laserturret.runtime.systemd import Notifier
+from laserturret.runtime.targets import Frame, FrameTree, NoRelloc, Target, transform_plane
+from laserturret.runtime.tick import Tick, Ticker, TickStats
+
+FloatArray = NDArray[np.float64]
+_LOG = get_logger("runtime.robot")
+
+#: After the relloc shape ends the last dot is held this long: a user who trails the
+#: dot still points at its last part, and those rays pair with the held dot.
+RELLOC_TAIL_S = 0.5
+#: The goal of a dwell is the mean of this many of its newest samples (0.5 s).
+DWELL_MEAN_SAMPLES = 25
+#: A stall hold is released after this many good ticks in a row (1 s at 50 Hz).
+STALL_RECOVERY_TICKS = 50
+#: Lateness percentiles are kept over this many ticks.
+LATENESS_WINDOW = 3000
+
+
+class DemoAborted(LaserturretError):
+    """A demo cannot go on; the message says why."""
+
+
+@dataclass(frozen=True, slots=True)
+class Devices:
+    """The device roles of one robot (started and closed by :class:`Robot`)."""
+
+    servos: ServoBus
+    base: MobileBase
+    imu: Imu
+    laser: Laser
+
+
+@dataclass(frozen=True, slots=True)
+class Models:
+    """The plain values the robot runs on (built by ``runtime.compose``)."""
+
+    turret: Turret
+    pointing: PointingModel
+    mount: Pose4
+    relloc_shape: Trajectory
+    solver: SolverSettings
+    dwell_samples: int
+    dwell_threshold_m: float
+    decimation_m: float
+    base_config: MobileBaseConfig
+    runtime: RuntimeConfig
+    rate_hz: float
+    wall: Plane
+    park: JointAngles
+
+
+@dataclass(frozen=True, slots=True)
+class Pointed:
+    """The user's pointing at one IMU sample: the ray and its floor (or wall) point in
+    ``human``, or why there is none."""
+
+    stamp_ns: int
+    ray: Ray
+    point: FloatArray | None
+    miss: Miss | None
+
+
+@dataclass(frozen=True, slots=True)
+class ShutdownReport:
+    """What the shutdown achieved (the last log event, ``shutdown``)."""
+
+    base_stopped: bool
+    laser_off: bool
+    turret_parked: bool
+
+
+@dataclass(slots=True)
+class BeamState:
+    """What the beam did on the last tick."""
+
+    on: bool = False
+    target_base: FloatArray | None = None
+    joints: JointAngles | None = None
+    refused: BeamRefused | None = None
+    command_stamp_ns: int | None = None
+
+
+@dataclass(slots=True)
+class Counters:
+    """Counts since start (the run summary and the status line read them)."""
+
+    ticks: int = 0
+    beam_on_ticks: int = 0
+    beam_refusals: dict[str, int] = field(default_factory=dict)
+    stalls: int = 0
+    holds: dict[str, int] = field(default_factory=dict)
+    imu_to_command_ns: deque[int] = field(default_factory=lambda: deque(maxlen=LATENESS_WINDOW))
+
+
+TickHook = Callable[[Tick, int], None]
+"""A per-tick hook of the running demo: ``(tick, now_ns)``; must return at once."""
+
+
+class Robot:
+    """One robot (see the module docstring).
+
+    Args:
+        devices: the four roles, not started.
+        models: turret, pointing model, mount, relloc shape and settings.
+        notifier: systemd (a no-op outside a service).
+        clock_ns: the stamp clock (``time.monotonic_ns``), shared with the devices.
+    """
+
+    def __init__(self, devices: Devices, models: Models, *, notifier: Notifier | None = None,
+                 clock_ns: Callable[[], int] = time.monotonic_ns) -> None:
+        self.devices = devices
+        self.models = models
+        self.frames = FrameTree(models.mount)
+        self.feedback = UserFeedback(devices.base, devices.imu)
+        self.notifier = notifier or Notifier({})
+        self.envelope = BeamEnvelope(models.turret, models.wall)
+        self.counters = Counters()
+        self.beam = BeamState()
+        self.clock_ns = clock_ns
+        self.ticker = Ticker(models.rate_hz)
+        #: Where the laser should be; ``None`` keeps the beam off.
+        self.laser_target: Target | None = None
+        #: The beam may go to the configured wall (``follow-arm --wall``).
+        self.allow_wall = False
+        #: The user steers the dot: stale pointing holds the base.
+        self.steering = False
+        #: The user points at the configured wall rather than the floor.
+        self.point_at_wall = False
+        self.pointed: Pointed | None = None
+        self.last_valid_point_ns: int | None = None
+        self.holds: dict[BaseStop, str] = {}
+        self._hooks: list[TickHook] = []
+        self._dot_listeners: list[Callable[[int, FloatArray], None]] = []
+        self._last_sample_stamp: int | None = None
+        self._good_ticks = 0
+        self._drive: asyncio.Task[control.GoalResult] | None = None
+        self._held_drive = False
+        self._holds_clear = asyncio.Event()
+        self._holds_clear.set()
+        self._started: list[str] = []
+        #: Where the base is being sent (``odom``), while it drives.
+        self.goal_odom: tuple[float, float] | None = None
+
+    # --- life cycle -----------------------------------------------------------------
+
+    async def start(self) -> None:
+        """Start the devices (servos, base, bracelet, laser), beam off; then READY=1.
+
+        Raises:
+            DeviceError: a device did not start (the ones started are closed again).
+        """
+        d = self.devices
+        steps: list[tuple[str, Callable[[], Awaitable[None]]]] = [
+            ("servos", d.servos.start), ("mobile_base", d.base.start),
+            ("imu", d.imu.start), ("laser", d.laser.start),
+        ]
+        try:
+            for name, start in steps:
+                _LOG.info("device starting", device=name)
+                await start()
+                self._started.append(name)
+        except BaseException:
+            await self._close_devices()
+            raise
+        d.laser.set(False)
+        self.feedback.cue(Cue.READY)
+        self.notifier.ready()
+        _LOG.info("robot ready")
+
+    async def close(self) -> ShutdownReport:
+        """Base stopped, beam off, turret parked, devices closed (bounded in time)."""
+        self.notifier.stopping()
+        d = self.devices
+        self.laser_target = None
+        if self._drive is not None:
+            self._drive.cancel()
+        base_stopped = self._stop_base()
+        d.laser.set(False)
+        turret_parked = False
+        if "servos" in self._started:
+            result = d.servos.command(self.models.park.pan_rad, self.models.park.tilt_rad,
+                                      self.clock_ns())
+            turret_parked = result.accepted
+        await self.feedback.close()
+        laser_off = not d.laser.is_on or not d.laser.switchable
+        await self._close_devices()
+        self.notifier.close()
+        return ShutdownReport(base_stopped, laser_off or not d.laser.is_on, turret_parked)
+
+    async def _close_devices(self) -> None:
+        closers = {"laser": self.devices.laser.close, "imu": self.devices.imu.close,
+                   "mobile_base": self.devices.base.close, "servos": self.devices.servos.close}
+        for name in reversed(list(self._started)):
+            try:
+                await closers[name]()
+            except Exception as err:
+                _LOG.error("device close failed", device=name, error=str(err))
+        self._started.clear()
+
+    def _stop_base(self) -> bool:
+        try:
+            self.devices.base.command_velocity(0.0, 0.0)
+        except SafetyError:
+            return True  # latched: the driver already stopped it
+        except DeviceError:
+            return not self.devices.base.connected
+        return True
+
+    # --- the tick -------------------------------------------------------------------
+
+    async def run(self) -> None:
+        """Tick until cancelled."""
+        async for tick in self.ticker.run():
+            self.step(tick)
+
+    def tick_stats(self) -> TickStats:
+        """Lateness and overruns of the tick so far."""
+        return self.ticker.stats()
+
+    def add_hook(self, hook: TickHook) -> Callable[[], None]:
+        """Run ``hook`` every tick from now; returns the function that removes it."""
+        self._hooks.append(hook)
+        return lambda: self._hooks.remove(hook) if hook in self._hooks else None
+
+    def step(self, tick: Tick) -> None:
+        """One tick (see the module docstring). Never raises for device trouble."""
+        now_ns = self.clock_ns()
+        self.counters.ticks += 1
+        self._check_stall(tick)
+        odo = self.devices.base.odometry
+        if odo is not None:
+            self.frames.set_odometry(odo.pose)
+        self._check_devices()
+        self._update_pointing(now_ns)
+        for hook in list(self._hooks):
+            hook(tick, now_ns)
+        self._aim(now_ns)
+        self.notifier.feed(now_ns)
+
+    def _check_stall(self, tick: Tick) -> None:
+        if tick.lateness_s > self.models.runtime.loop_stall_s:
+            self.counters.stalls += 1
+            self._good_ticks = 0
+            self.hold(BaseStop.LOOP_STALLED, f"tick {tick.lateness_s * 1e3:.0f} ms late")
+        elif BaseStop.LOOP_STALLED in self.holds:
+            self._good_ticks += 1
+            if self._good_ticks >= STALL_RECOVERY_TICKS:
+                self.release(BaseStop.LOOP_STALLED)
+
+    def _check_devices(self) -> None:
+        d = self.devices
+        if d.imu.link_state is not LinkState.STREAMING:
+            self.hold(BaseStop.IMU_LOST, d.imu.link_state.value)
+        else:
+            self.release(BaseStop.IMU_LOST)
+        if not d.base.connected:
+            self.hold(BaseStop.DEVICE_LOST, "mobile base link down")
+        else:
+            self.release(BaseStop.DEVICE_LOST)
+
+    def _update_pointing(self, now_ns: int) -> None:
+        sample = self.devices.imu.latest()
+        if sample is not None and sample.stamp_ns != self._last_sample_stamp:
+            self._last_sample_stamp = sample.stamp_ns
+            ray = self.models.pointing.ray(sample.q_world_sensor)
+            plane = self._pointing_plane()
+            hit = self.models.pointing.intersect(ray, plane) if plane is not None else Miss.PARALLEL
+            if isinstance(hit, Miss):
+                self.pointed = Pointed(sample.stamp_ns, ray, None, hit)
+            else:
+                self.pointed = Pointed(sample.stamp_ns, ray, hit, None)
+                self.last_valid_point_ns = sample.stamp_ns
+        stale_s = self.models.runtime.stale_pointing_s
+        last = self.last_valid_point_ns
+        if self.steering and (last is None or (now_ns - last) / NS_PER_S > stale_s):
+            self.hold(BaseStop.STALE_POINTING, "no valid ray")
+        else:
+            self.release(BaseStop.STALE_POINTING)
+
+    def _pointing_plane(self) -> Plane | None:
+        if not self.point_at_wall:
+            return FLOOR
+        try:
+            return transform_plane(self.frames.base_in_human(), self.models.wall)
+        except NoRelloc:
+            return None
+
+    def _aim(self, now_ns: int) -> None:
+        beam = self.beam
+        refused = self._beam_target()
+        if isinstance(refused, BeamRefused):
+            self._beam_off(refused)
+            return
+        p_base, joints = refused
+        result = self.devices.servos.command(joints.pan_rad, joints.tilt_rad, now_ns)
+        if not result.accepted:
+            self._beam_off(BeamRefused(BeamRefusal.LINK_DOWN, "servo bus not streaming"))
+            return
+        self.devices.laser.set(True)
+        beam.on, beam.target_base, beam.joints, beam.refused = True, p_base, joints, None
+        beam.command_stamp_ns = now_ns
+        self.counters.beam_on_ticks += 1
+        if self.laser_target is not None and self.laser_target.frame is Frame.HUMAN \
+                and self.pointed is not None and self.steering:
+            self.counters.imu_to_command_ns.append(now_ns - self.pointed.stamp_ns)
+        for listener in self._dot_listeners:
+            listener(now_ns, p_base)
+
+    def _beam_target(self) -> tuple[FloatArray, JointAngles] | BeamRefused:
+        if BaseStop.LOOP_STALLED in self.holds:
+            return BeamRefused(BeamRefusal.STALLED)
+        if self.devices.servos.status().state is not BusState.STREAMING:
+            return BeamRefused(BeamRefusal.LINK_DOWN, "servo bus not streaming")
+        target = self.laser_target
+        if target is None:
+            return BeamRefused(BeamRefusal.NO_TARGET)
+        try:
+            p_base = self.frames.to_base(target)
+        except NoRelloc:
+            return BeamRefused(BeamRefusal.NO_RELLOC)
+        joints = self.envelope.admit(p_base, allow_wall=self.allow_wall)
+        if isinstance(joints, BeamRefused):
+            return joints
+        return p_base, joints
+
+    def _beam_off(self, refused: BeamRefused) -> None:
+        laser = self.devices.laser
+        laser.set(False)
+        if not laser.switchable and self.devices.servos.status().state is BusState.STREAMING:
+            # An always-on diode: keep the beam safe by aiming it at the turret's own foot.
+            pan = self.beam.joints.pan_rad if self.beam.joints is not None else 0.0
+            self.devices.servos.command(pan, self.models.turret.limits.tilt_min_rad,
+                                        self.clock_ns())
+        if self.beam.on or self.beam.refused != refused:
+            _LOG.info("beam off", reason=refused.reason.value, detail=refused.detail)
+        self.beam.on, self.beam.refused = False, refused
+        key = refused.reason.value
+        self.counters.beam_refusals[key] = self.counters.beam_refusals.get(key, 0) + 1
+
+    # --- base holds -----------------------------------------------------------------
+
+    def hold(self, reason: BaseStop, detail: str) -> None:
+        """Stop the base and keep it stopped until :meth:`release` (idempotent)."""
+        if reason in self.holds:
+            return
+        self.holds[reason] = detail
+        self.counters.holds[reason.value] = self.counters.holds.get(reason.value, 0) + 1
+        self._holds_clear.clear()
+        _LOG.warning("base held", reason=reason.value, detail=detail)
+        if self._drive is not None and not self._drive.done():
+            self._held_drive = True
+            self._drive.cancel()
+        self._stop_base()
+
+    def release(self, reason: BaseStop) -> None:
+        """Lift one hold (the base moves again only when none is left)."""
+        if self.holds.pop(reason, None) is None:
+            return
+        _LOG.info("base hold released", reason=reason.value)
+        if not self.holds:
+            self._holds_clear.set()
+
+    async def wait_clear(self) -> None:
+        """Wait until no hold is left.
+
+        Raises:
+            DemoAborted: a hold lasts longer than ``runtime.reconnect_timeout_s``.
+        """
+        if not self.holds:
+            return
+        reasons = ", ".join(r.value for r in self.holds)
+        try:
+            async with asyncio.timeout(self.models.runtime.reconnect_timeout_s):
+                await self._holds_clear.wait()
+        except TimeoutError:
+            raise DemoAborted(f"base held too long ({reasons})") from None
+
+    # --- what demos do --------------------------------------------------------------
+
+    async def wait_button(self) -> None:
+        """Wait for the next press of the bracelet's button (listing B.10: the first of
+        a press's messages counts)."""
+        async for event in self.devices.imu.button_events():
+            if event.pressed:
+                return
+
+    async def relloc(self) -> RellocResult:
+        """One relloc (thesis 3.4): reset odometry, draw the shape, pair, solve.
+
+        The robot must stand still. An accepted estimate is installed in the frame tree;
+        a rejected one is returned and not used.
+        """
+        shape = self.models.relloc_shape
+        self.devices.base.reset_odometry()
+        self.frames.set_odometry(Pose2D(0.0, 0.0, 0.0))
+        n = len(shape)
+        buffer = PairingBuffer(capacity=4 * n + 64, max_gap_s=2.5 / shape.rate_hz)
+        t_dots: list[float] = []
+        p_dots: list[FloatArray] = []
+        end = n + round(RELLOC_TAIL_S * shape.rate_hz)
+        done = asyncio.get_running_loop().create_future()
+        first: list[int] = []
+
+        def play(tick: Tick, now_ns: int) -> None:
+            if not first:
+                first.append(tick.index)
+            i = tick.index - first[0]  # a skipped tick skips its point: timing is kept
+            if i >= end:
+                self.laser_target = None
+                if not done.done():
+                    done.set_result(None)
+                return
+            self.laser_target = Target.at(Frame.BASE, shape.points_base[min(i, n - 1)])
+
+        def on_dot(stamp_ns: int, p_base: FloatArray) -> None:
+            buffer.push_dot(stamp_ns, p_base)
+            t_dots.append(stamp_ns / NS_PER_S)
+            p_dots.append(p_base.copy())
+
+        async def collect() -> None:
+            async for sample in self.devices.imu.samples():
+                ray = self.models.pointing.ray(sample.q_world_sensor)
+                if isinstance(self.models.pointing.intersect(ray), Miss):
+                    buffer.push_ray(sample.stamp_ns, None, None)
+                else:
+                    buffer.push_ray(sample.stamp_ns, ray.origin, ray.direction)
+
+        collector = asyncio.get_running_loop().create_task(collect())
+        remove = self.add_hook(play)
+        self._dot_listeners.append(on_dot)
+        try:
+            await done
+        finally:
+            remove()
+            self._dot_listeners.remove(on_dot)
+            self.laser_target = None
+            collector.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await collector
+        pairs = buffer.pairs()
+        dot_path = (np.asarray(t_dots), np.asarray(p_dots).reshape(-1, 3))
+        result = await submit_solve(pairs.origins, pairs.directions, pairs.dots, pairs.t_s,
+                                    settings=self.models.solver, fix_z_m=0.0, dot_path=dot_path)
+        if result.accepted and result.pose is not None:
+            self.frames.set_relloc(result.pose, self.clock_ns())
+        _LOG.info("relloc", accepted=result.accepted, reason=result.reason.value,
+                  residual_deg=round(result.residual_deg, 2), pairs=result.n_pairs)
+        return result
+
+    def follow_arm(self) -> Callable[[], None]:
+        """From now on the dot follows the user's pointing; returns the stop function."""
+        self.steering = True
+
+        def follow(tick: Tick, now_ns: int) -> None:
+            p = self.pointed
+            self.laser_target = None if p is None or p.point is None else Target.at(
+                Frame.HUMAN, p.point)
+
+        remove = self.add_hook(follow)
+
+        def stop() -> None:
+            remove()
+            self.steering = False
+            self.laser_target = None
+
+        return stop
+
+    async def dwell(self) -> Target:
+        """Wait until the user holds the dot still for the dwell time (listing B.7);
+        the dot follows the arm meanwhile, and only samples with the dot shown count.
+        Returns the dwelt point (``human``): the mean of its newest samples."""
+        m = self.models
+        detector = DwellDetector(m.dwell_samples, m.dwell_threshold_m)
+        recent: deque[FloatArray] = deque(maxlen=DWELL_MEAN_SAMPLES)
+        found = asyncio.get_running_loop().create_future()
+        last_stamp: list[int] = []
+
+        def feed(tick: Tick, now_ns: int) -> None:
+            p = self.pointed
+            if p is None or found.done() or (last_stamp and last_stamp[0] == p.stamp_ns):
+                return
+            last_stamp[:] = [p.stamp_ns]
+            if p.point is None or not self.beam.on:
+                # Only what the user can see counts: no dwell on a dot that is not shown.
+                detector.clear()
+                recent.clear()
+                return
+            recent.append(p.point)
+            if detector.push(float(p.point[0]), float(p.point[1])):
+                found.set_result(Target.at(Frame.HUMAN, np.mean(np.asarray(recent), axis=0)))
+
+        stop = self.follow_arm()
+        remove = self.add_hook(feed)
+        try:
+            target: Target = await found
+        finally:
+            remove()
+            stop()
+        return target
+
+    async def draw_path(self, collect: Callable[[FloatArray], None]) -> Target:
+        """The user draws a path with the dot; each new pointed point (``odom``) goes to
+        ``collect``; ends with a dwell, whose point is returned (``human``)."""
+        last: list[int] = []
+
+        def gather(tick: Tick, now_ns: int) -> None:
+            p = self.pointed
+            if p is None or p.point is None or (last and last[0] == p.stamp_ns):
+                return
+            last[:] = [p.stamp_ns]
+            with contextlib.suppress(NoRelloc):
+                collect(self.frames.to_odom(Target.at(Frame.HUMAN, p.point)))
+
+        remove = self.add_hook(gather)
+        try:
+            return await self.dwell()
+        finally:
+            remove()
+
+    async def bring_into_range(self, target: Target) -> bool:
+        """Turn the base in place until ``target`` is within the pan range (with the
+        configured margin). Returns whether the turret can reach it now; an unreachable
+        target is announced (FAULT cue), never aimed at."""
+        p_base = self.frames.to_base(target)
+        if not isinstance(self.envelope.admit(p_base, allow_wall=self.allow_wall),
+                          BeamRefused):
+            return True
+        limits = self.models.turret.limits
+        bearing = math.atan2(float(p_base[1]), float(p_base[0]))
+        margin = math.radians(self.models.runtime.range_turn_margin_deg)
+        inside = min(max(bearing, limits.pan_min_rad + margin), limits.pan_max_rad - margin)
+        turn = bearing - inside
+        if abs(turn) > 1e-6:
+            yaw = self.frames.robot_in_odom.yaw + turn
+            await self.drive(lambda: control.turn_to_heading(
+                self.devices.base, yaw, self.models.base_config, timeout_s=30.0))
+        p_base = self.frames.to_base(target)
+        verdict = self.envelope.admit(p_base, allow_wall=self.allow_wall)
+        if isinstance(verdict, BeamRefused):
+            _LOG.warning("target unreachable", detail=verdict.detail)
+            self.feedback.cue(Cue.FAULT)
+            return False
+        return True
+
+    async def drive(self, controller: Callable[[], Awaitable[control.GoalResult]]
+                    ) -> control.GoalResult:
+        """Run a base controller; a hold stops it and it starts again (re-planned from
+        where the base is) once the hold is lifted.
+
+        Raises:
+            DemoAborted: the safety latch tripped, or a hold lasted too long.
+        """
+        while True:
+            await self.wait_clear()
+            self._held_drive = False
+            self._drive = asyncio.ensure_future(controller())
+            try:
+                return await self._drive
+            except asyncio.CancelledError:
+                if not self._held_drive:
+                    raise
+            except SafetyError as err:
+                raise DemoAborted(f"base safety stop: {err}") from err
+            except DeviceError as err:
+                _LOG.warning("drive interrupted", error=str(err))
+                await asyncio.sleep(1.0 / self.models.rate_hz)
+            finally:
+                self._drive = None
+
+    def goal_distance_m(self) -> float | None:
+        """How far the base is from where it is being sent, or ``None``."""
+        if self.goal_odom is None:
+            return None
+        r = self.frames.robot_in_odom
+        return math.hypot(self.goal_odom[0] - r.tx, self.goal_odom[1] - r.ty)
+
+    def drive_to(self, goal_odom: tuple[float, float]) -> Awaitable[control.GoalResult]:
+        """Drive the base to ``goal_odom`` (see :meth:`drive`)."""
+        cfg = self.models.base_config
+        self.goal_odom = goal_odom
+        return self.drive(lambda: control.go_to_goal(
+            self.devices.base, goal_odom, cfg, timeout_s=self.models.runtime.goal_timeout_s))
+
+    def follow_path(self, points_odom: list[tuple[float, float]]
+                    ) -> Awaitable[control.GoalResult]:
+        """Follow a drawn path (decimated, thesis 3.6.3; see :meth:`drive`)."""
+        cfg = self.models.base_config
+        self.goal_odom = points_odom[-1]
+        return self.drive(lambda: control.follow_trajectory(
+            self.devices.base, points_odom, cfg, decimation_m=self.models.decimation_m,
+            timeout_s=self.models.runtime.goal_timeout_s))

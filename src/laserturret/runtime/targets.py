@@ -1,0 +1,141 @@
+"""Where things are: the frame tree of a running robot and laser targets held in it.
+
+Frames (all z up, metres; poses are :class:`~laserturret.geometry.frames.Pose4`,
+child in parent):
+
+* ``human``: the user's ``human_footprint`` (the frame of the pointing rays).
+* ``odom``: the mobile base's odometry frame, reset when relloc starts (listing B.11),
+  so that it is the frame of the robot while relloc ran.
+* ``robot``: the base's body frame, ``odometry.pose`` in ``odom``.
+* ``base_frame``: the turret's (on the floor under the pan axis), ``mount`` in ``robot``.
+
+Relloc estimates ``base_frame`` in ``human`` while the robot stands still; with the
+odometry reset at that moment, ``odom`` in ``human`` is ``estimate @ mount^-1`` and
+holds while the robot drives. A target is held in the frame where it is fixed (a goal
+in ``odom``, the user in ``human``, a drawn shape in ``base_frame``) and mapped into the
+turret's current ``base_frame`` every tick, so the dot stays put while the robot moves
+(thesis 3.6.2, listing B.3).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+from numpy.typing import NDArray
+
+from laserturret.devices.mobile_base import Pose2D
+from laserturret.geometry.frames import Pose4
+from laserturret.geometry.planes import Plane
+
+FloatArray = NDArray[np.float64]
+
+
+class Frame(Enum):
+    """A frame a target can be fixed in."""
+
+    BASE = "base_frame"
+    ODOM = "odom"
+    HUMAN = "human"
+
+
+@dataclass(frozen=True, slots=True)
+class Target:
+    """A point the laser should mark, fixed in ``frame`` (metres)."""
+
+    frame: Frame
+    point: tuple[float, float, float]
+
+    @staticmethod
+    def at(frame: Frame, point: FloatArray | tuple[float, float, float]) -> Target:
+        """A target at ``point`` (any 3-sequence)."""
+        return Target(frame, (float(point[0]), float(point[1]), float(point[2])))
+
+
+class NoRelloc(Exception):
+    """A target in ``human`` was asked for before any relloc estimate holds."""
+
+
+def pose_of(p: Pose2D) -> Pose4:
+    """A planar pose as a :class:`Pose4`."""
+    return Pose4(p.x_m, p.y_m, 0.0, p.yaw_rad)
+
+
+def transform_plane(pose: Pose4, plane: Plane) -> Plane:
+    """``plane`` (given in a child frame) expressed in the parent frame of ``pose``."""
+    point = pose.apply(np.asarray(plane.point))
+    normal = pose.apply(np.asarray(plane.normal)) - pose.apply(np.zeros(3))
+    return Plane.make((float(point[0]), float(point[1]), float(point[2])),
+                      (float(normal[0]), float(normal[1]), float(normal[2])))
+
+
+class FrameTree:
+    """The robot's frames now: the mount, the odometry and the relloc estimate.
+
+    One per robot; the daemon updates the odometry every tick and the estimate after
+    each accepted relloc.
+    """
+
+    def __init__(self, mount: Pose4) -> None:
+        self.mount = mount
+        self.robot_in_odom = Pose4(0.0, 0.0, 0.0, 0.0)
+        self.odom_in_human: Pose4 | None = None
+        self.estimate_stamp_ns: int | None = None
+
+    def set_odometry(self, pose: Pose2D) -> None:
+        """The latest odometry (``robot`` in ``odom``)."""
+        self.robot_in_odom = pose_of(pose)
+
+    def set_relloc(self, base_in_human: Pose4, stamp_ns: int) -> None:
+        """An accepted estimate, taken while the robot stood at the ``odom`` origin."""
+        self.odom_in_human = base_in_human @ self.mount.inverse()
+        self.estimate_stamp_ns = stamp_ns
+
+    def clear_relloc(self) -> None:
+        """Forget the estimate (expired)."""
+        self.odom_in_human = None
+        self.estimate_stamp_ns = None
+
+    @property
+    def base_in_odom(self) -> Pose4:
+        """The turret's ``base_frame`` in ``odom`` now."""
+        return self.robot_in_odom @ self.mount
+
+    def base_in_human(self) -> Pose4:
+        """``base_frame`` in ``human`` now.
+
+        Raises:
+            NoRelloc: no estimate holds.
+        """
+        if self.odom_in_human is None:
+            raise NoRelloc("no relloc estimate")
+        return self.odom_in_human @ self.base_in_odom
+
+    def to_base(self, target: Target) -> FloatArray:
+        """``target`` in the turret's current ``base_frame``.
+
+        Raises:
+            NoRelloc: a ``human`` target without an estimate.
+        """
+        p = np.asarray(target.point, dtype=np.float64)
+        if target.frame is Frame.BASE:
+            return p
+        if target.frame is Frame.ODOM:
+            return self.base_in_odom.inverse().apply(p)
+        return self.base_in_human().inverse().apply(p)
+
+    def to_odom(self, target: Target) -> FloatArray:
+        """``target`` in ``odom`` (where a goal for the base is given).
+
+        Raises:
+            NoRelloc: a ``human`` target without an estimate.
+        """
+        p = np.asarray(target.point, dtype=np.float64)
+        if target.frame is Frame.ODOM:
+            return p
+        if target.frame is Frame.BASE:
+            return self.base_in_odom.apply(p)
+        if self.odom_in_human is None:
+            raise NoRelloc("no relloc estimate")
+        return self.odom_in_human.inverse().apply(p)

@@ -1,0 +1,222 @@
+"""The simulated world of the default configuration, built beside the robot.
+
+When every device role is simulated, :func:`build_world` puts the simulators into one
+:class:`~laserturret.sim.scene.Scene` (the Kobuki's pose carries the turret, the servos
+and the diode put the dot on the floor), places a person with a seeded body, pose and
+way of pointing, gives them a plan (the goal they mean, the path they will draw) and the
+script of the demo. :class:`SimTruth` then says how the run did against the truth. The
+robot itself never sees any of this: it talks to the devices' protocols only.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from laserturret.config import Settings
+from laserturret.config.servos import ServosConfig
+from laserturret.geometry.frames import Pose4, wrap_angle
+from laserturret.geometry.planes import FLOOR
+from laserturret.geometry.pointing import BodyMeasures, PointingModel
+from laserturret.geometry.turret import Unreachable
+from laserturret.relloc.solver import RellocResult
+from laserturret.runtime.compose import build_daemon_turret, build_mount, build_pointing
+from laserturret.runtime.demos.common import DemoOutcome
+from laserturret.runtime.demos.machine import Transition
+from laserturret.runtime.robot import Devices
+from laserturret.runtime.simulated import (
+    SimulatedImu,
+    SimulatedKobukiBase,
+    SimulatedLaser,
+    SimulatedServoBus,
+)
+from laserturret.sim.person import Person, PersonTraits
+from laserturret.sim.relloc_scenario import user_position_error_m
+from laserturret.sim.scene import Scene, ServoMounting
+from laserturret.sim.scripts import SCRIPTS, Plan
+from laserturret.sim.world import World
+
+#: Places are drawn this far inside the walls and away from drops (m).
+WALL_MARGIN_M = 0.6
+#: The person stands at least this far from the robot (m).
+PERSON_CLEARANCE_M = 1.0
+#: The person means places at most this far from their feet (m): farther, a few degrees
+#: of pointing error put the dot metres off (the floor is seen at a grazing angle).
+PERSON_REACH_M = 3.2
+#: Draws before giving up on a placement (a world too small for the plan).
+MAX_DRAWS = 10_000
+
+
+class WorldError(ValueError):
+    """The simulated world cannot hold the plan (walls too close, no free floor)."""
+
+
+@dataclass
+class SimWorld:
+    """The scene, the person's plan and the task that plays their script."""
+
+    scene: Scene
+    plan: Plan
+    demo: str
+    task: asyncio.Task[None] | None = None
+
+    def start(self) -> None:
+        """Start the world's clock and the person's script."""
+        self.scene.start()
+        script = SCRIPTS[self.demo]
+        self.task = asyncio.get_running_loop().create_task(
+            script(self.scene, self.plan), name="sim-person")
+
+    async def close(self) -> None:
+        """Stop the script and the world."""
+        if self.task is not None:
+            self.task.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self.task
+        await self.scene.close()
+
+
+def simulated(devices: Devices) -> bool:
+    """Whether every role is simulated (a world can be built around them)."""
+    return (isinstance(devices.servos, SimulatedServoBus)
+            and isinstance(devices.base, SimulatedKobukiBase)
+            and isinstance(devices.imu, SimulatedImu)
+            and isinstance(devices.laser, SimulatedLaser))
+
+
+def _free(world: World, x: float, y: float) -> bool:
+    if world.wall_distance(x, y) < WALL_MARGIN_M:
+        return False
+    return all(world.has_floor(x + dx, y + dy) for dx, dy in
+               ((0, 0), (WALL_MARGIN_M, 0), (-WALL_MARGIN_M, 0), (0, WALL_MARGIN_M),
+                (0, -WALL_MARGIN_M)))
+
+
+def build_world(settings: Settings, devices: Devices, demo: str, seed: int,
+                *, wall: bool = False) -> SimWorld:
+    """The world of a simulated run (devices must be the simulated ones, not started).
+
+    Raises:
+        WorldError: the walls leave no room for the person or the plan.
+    """
+    assert isinstance(devices.servos, SimulatedServoBus)
+    assert isinstance(devices.base, SimulatedKobukiBase)
+    assert isinstance(devices.imu, SimulatedImu)
+    assert isinstance(devices.laser, SimulatedLaser)
+    rng = np.random.default_rng(seed)
+    part = settings.sim.participant
+    kobuki = devices.base.sim
+    floor = kobuki.world
+    sx, sy, syaw = settings.mobile_base.sim.start_pose
+    robot0 = Pose4(sx, sy, 0.0, syaw)
+    mount = build_mount(settings.turret)
+    base0 = robot0 @ mount
+    turret = build_daemon_turret(settings.turret, settings.servos)
+    centre = base0.apply(np.array([*settings.trajectory.center_m, 0.0]))
+
+    person_xy = _place_person(rng, floor, centre, (sx, sy), part.stand_min_m, part.stand_max_m)
+    person_pose = Pose4(person_xy[0], person_xy[1], 0.0, float(rng.uniform(-math.pi, math.pi)))
+
+    def reachable_from_start(x: float, y: float) -> bool:
+        p = base0.inverse().apply(np.array([x, y, 0.0]))
+        return not isinstance(turret.solve(p), Unreachable)
+
+    def place(lo: float, hi: float) -> tuple[float, float]:
+        for _ in range(MAX_DRAWS):
+            r, b = rng.uniform(lo, hi), rng.uniform(-math.pi, math.pi)
+            x, y = sx + r * math.cos(b), sy + r * math.sin(b)
+            if (_free(floor, x, y) and reachable_from_start(x, y)
+                    and math.dist((x, y), person_xy) > PERSON_CLEARANCE_M
+                    and math.dist((x, y), person_xy) < PERSON_REACH_M):
+                return float(x), float(y)
+        raise WorldError("the simulated world has no room for the goal")
+
+    goal = place(part.goal_min_m, part.goal_max_m)
+    path = _path(rng, goal, floor, reachable_from_start)
+    points = tuple(place(part.goal_min_m, part.goal_max_m) for _ in range(3))
+    height = float(rng.uniform(part.height_min_m, part.height_max_m))
+    person_model = build_pointing(settings.body, settings.pointing)
+    person_model = PointingModel(
+        body=BodyMeasures.from_height(height, settings.body.handedness),
+        mount_quat=person_model.mount_quat, arm_axis=person_model.arm_axis,
+        yaw_origin_rad=person_model.yaw_origin_rad, max_range_m=person_model.max_range_m)
+    bias = rng.normal(0.0, math.radians(part.aim_bias_deg) / math.sqrt(2.0), 2)
+    traits = PersonTraits(lag_s=part.lag_s, noise_rad=math.radians(part.noise_deg),
+                          bias_rad=(float(bias[0]), float(bias[1])),
+                          reaction_s=part.reaction_s, gain_per_s=part.correction_gain)
+    person = Person(person_model, traits, seed=seed)
+    scene = Scene(
+        kobuki=kobuki, servos=devices.servos.sim, board=devices.imu.board,
+        diode=devices.laser.diode, turret=turret,
+        mounting=_mounting(settings.servos), mount=mount, person=person,
+        person_pose=person_pose, surface=turret.wall if wall and turret.wall else FLOOR,
+    )
+    return SimWorld(scene, Plan(goal, path, points), demo)
+
+
+def _mounting(cfg: ServosConfig) -> ServoMounting:
+    return ServoMounting(cfg.pan, cfg.tilt)
+
+
+def _place_person(rng: np.random.Generator, floor: World, centre: np.ndarray,
+                  robot_xy: tuple[float, float], lo: float, hi: float) -> tuple[float, float]:
+    for _ in range(MAX_DRAWS):
+        r, b = rng.uniform(lo, hi), rng.uniform(-math.pi, math.pi)
+        x, y = float(centre[0] + r * math.cos(b)), float(centre[1] + r * math.sin(b))
+        if _free(floor, x, y) and math.dist((x, y), robot_xy) > PERSON_CLEARANCE_M + 0.5:
+            return x, y
+    raise WorldError("the simulated world has no room for the person")
+
+
+def _path(rng: np.random.Generator, start: tuple[float, float], floor: World,
+          ok: Callable[[float, float], bool]) -> tuple[tuple[float, float], ...]:
+    """A drawn path from ``start``: two legs of 0.8-1.2 m with a turn of 60-120 deg."""
+    for _ in range(MAX_DRAWS):
+        heading = rng.uniform(-math.pi, math.pi)
+        pts = [start]
+        for turn in (0.0, rng.choice([-1.0, 1.0]) * rng.uniform(math.pi / 3, 2 * math.pi / 3)):
+            heading += turn
+            length = rng.uniform(0.8, 1.2)
+            x, y = pts[-1]
+            pts.append((float(x + length * math.cos(heading)),
+                        float(y + length * math.sin(heading))))
+        if all(_free(floor, x, y) and ok(x, y) for x, y in pts):
+            return tuple(pts)
+    raise WorldError("the simulated world has no room for the path")
+
+
+class SimTruth:
+    """How a run did against the truth of its world."""
+
+    def __init__(self, world: SimWorld) -> None:
+        self.world = world
+        self.relloc_truth: Pose4 | None = None
+
+    def on_transition(self, t: Transition) -> None:
+        """The robot stands still until after relloc: snapshot the truth when it ends."""
+        if t.old == "relloc":
+            self.relloc_truth = self.world.scene.base_in_human()
+
+    def relloc_errors(self, result: RellocResult | None) -> dict[str, float | None]:
+        """User position error (m, as thesis 4.2) and yaw error (deg) of an estimate."""
+        if result is None or result.pose is None or self.relloc_truth is None:
+            return {"relloc_position_error_m": None, "relloc_yaw_error_deg": None}
+        truth, est = self.relloc_truth, result.pose
+        return {
+            "relloc_position_error_m": round(user_position_error_m(truth, est), 4),
+            "relloc_yaw_error_deg": round(math.degrees(abs(wrap_angle(est.yaw - truth.yaw))), 3),
+        }
+
+    def goal_error_m(self, outcome: DemoOutcome) -> float | None:
+        """Where the base really ended against the place the person meant."""
+        if outcome.drive is None:
+            return None
+        meant = (self.world.plan.path_world[-1] if outcome.path_odom
+                 else self.world.plan.goal_world)
+        robot = self.world.scene.robot_in_world()
+        return round(math.dist((robot.tx, robot.ty), meant), 4)

@@ -1,0 +1,163 @@
+"""A simulated person wearing the emulated bracelet, for the daemon's simulated world.
+
+The person is an orientation source for :class:`~laserturret.sim.metawear_board.MetaMotionR`
+(``orientation_at(t_s)``, board time). What they point at is set by the scene, step by
+step, as a person would act: follow the dot they see (with a reaction lag), point at a
+place they mean, steer the dot onto it when they can see it (the closed loop of the
+thesis' feedback experiment, 4.1), draw a path, rest the arm.
+
+Frames: everything here is in the person's ``human_footprint`` (feet at the origin, x
+ahead, y left, z up; metres). The scene maps world points into it. Their arm is
+generated with their own body (``body``) through the exact inverse of the pointing model
+(``PointingModel.quat_pointing_at``); the daemon decodes it with the configured body, so
+a body that differs from the config is a real model error, as it is with people.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+from numpy.typing import NDArray
+
+from laserturret.geometry.frames import Quat, quat_tuple
+from laserturret.geometry.pointing import PointingModel
+
+FloatArray = NDArray[np.float64]
+
+#: Where a resting arm's ray meets the floor, ahead of the feet (m): hanging down.
+REST_AHEAD_M = 0.25
+#: The arm's jitter is a sum of this many sinusoids per axis, 0.2-1.5 Hz: a held arm
+#: sways smoothly (the board's fusion filters the rest), it does not jump every sample.
+#: A white jitter of the same size would break every 3 s dwell of 0.15 m.
+JITTER_TERMS = 4
+JITTER_BAND_HZ = (0.2, 1.5)
+#: A correction never moves the aim more than this from what the person means (m):
+#: people do not chase a dot that runs away.
+MAX_CORRECTION_M = 3.0
+
+
+class Activity(Enum):
+    """What the person is doing with the pointing arm."""
+
+    REST = "rest"
+    FOLLOW_DOT = "follow_dot"
+    POINT = "point"
+
+
+@dataclass(frozen=True, slots=True)
+class PersonTraits:
+    """How this person points (angles in radians, times in seconds).
+
+    ``bias_rad`` is their systematic (left, up) pointing error: what they do not see
+    without feedback. ``gain_per_s`` is how fast they steer the dot onto what they mean.
+    """
+
+    lag_s: float
+    noise_rad: float
+    bias_rad: tuple[float, float]
+    reaction_s: float
+    gain_per_s: float
+
+
+class Person:
+    """The simulated person (see the module docstring).
+
+    Args:
+        model: the pointing model of *this person's* body and their bracelet's mount.
+        traits: lag, noise, systematic error, reaction and correction gain.
+        seed: the jitter derives from it.
+    """
+
+    def __init__(self, model: PointingModel, traits: PersonTraits, seed: int = 0) -> None:
+        self.model = model
+        self.traits = traits
+        rng = np.random.default_rng(seed)
+        self._freq = rng.uniform(*JITTER_BAND_HZ, (2, JITTER_TERMS)) * 2.0 * math.pi
+        self._phase = rng.uniform(0.0, 2.0 * math.pi, (2, JITTER_TERMS))
+        # Each term adds amp^2 / 2 of variance; per axis RMS = noise / sqrt(2).
+        self._amp = traits.noise_rad / math.sqrt(JITTER_TERMS)
+        self.activity = Activity.REST
+        self.feedback = True
+        self._target = np.array([REST_AHEAD_M, 0.0, 0.0])
+        self._correction = np.zeros(3)
+        self._aim = self._target.copy()
+
+    @property
+    def aim_point(self) -> FloatArray:
+        """Where the person's ray is meant to meet the floor now, before their errors."""
+        return self._aim.copy()
+
+    @property
+    def correction_m(self) -> FloatArray:
+        """How far the person has moved their aim to bring the dot onto the target."""
+        return self._correction.copy()
+
+    def rest(self) -> None:
+        """Lower the arm."""
+        self.activity = Activity.REST
+        self._target = np.array([REST_AHEAD_M, 0.0, 0.0])
+        self._correction = np.zeros(3)
+
+    def follow_dot(self) -> None:
+        """Follow the dot with the arm (relloc): aim at where it was ``lag_s`` ago."""
+        self.activity = Activity.FOLLOW_DOT
+        self._correction = np.zeros(3)
+
+    def point_at(self, target_human: FloatArray, *, feedback: bool = True,
+                 keep_correction: bool = False) -> None:
+        """Point at ``target_human`` (a floor point); with ``feedback`` they steer the
+        visible dot onto it. ``keep_correction`` carries the learned correction over (a
+        person who drags the dot along a path keeps compensating)."""
+        self.activity = Activity.POINT
+        self.feedback = feedback
+        self._target = np.asarray(target_human, dtype=np.float64).copy()
+        if not keep_correction:
+            self._correction = np.zeros(3)
+
+    def step(self, dt_s: float, seen_dot_human: FloatArray | None,
+             lagged_dot_human: FloatArray | None) -> None:
+        """Advance the person's intent by ``dt_s``.
+
+        ``seen_dot_human`` is the dot as the person perceives it now (their reaction
+        delay already applied by the scene), ``lagged_dot_human`` the dot ``lag_s`` ago;
+        either is ``None`` when the beam was off.
+        """
+        if self.activity is Activity.FOLLOW_DOT:
+            if lagged_dot_human is not None:
+                self._aim = np.asarray(lagged_dot_human, dtype=np.float64).copy()
+            return
+        if self.activity is Activity.POINT and self.feedback and seen_dot_human is not None:
+            error = self._target - np.asarray(seen_dot_human, dtype=np.float64)
+            error[2] = 0.0
+            self._correction = self._correction + self.traits.gain_per_s * dt_s * error
+            norm = float(np.linalg.norm(self._correction))
+            if norm > MAX_CORRECTION_M:
+                self._correction *= MAX_CORRECTION_M / norm
+        self._aim = self._target + self._correction
+
+    def _errors(self, t_s: float) -> tuple[float, float]:
+        jitter = self._amp * np.sin(self._freq * t_s + self._phase).sum(axis=1)
+        if self.activity is Activity.REST:
+            return float(jitter[0]), float(jitter[1])
+        return (float(jitter[0]) + self.traits.bias_rad[0],
+                float(jitter[1]) + self.traits.bias_rad[1])
+
+    def orientation_at(self, t_s: float) -> Quat:
+        """The bracelet's orientation (x, y, z, w) at board time ``t_s``."""
+        eye = self.model.body.eye
+        v = self._aim - eye
+        dist = float(np.linalg.norm(v))
+        u = v / dist
+        left = np.array([-u[1], u[0], 0.0])
+        ln = float(np.linalg.norm(left))
+        left = left / ln if ln > 1e-9 else np.array([0.0, 1.0, 0.0])
+        up = np.cross(u, left)
+        e_left, e_up = self._errors(t_s)
+        d = u + e_left * left + e_up * up
+        q = self.model.quat_pointing_at(eye + dist * d / float(np.linalg.norm(d)))
+        if q[3] < 0.0:
+            q = -q
+        return quat_tuple(q)

@@ -1,0 +1,110 @@
+"""What the simulated person does in each demo, step by step, as a person would.
+
+Each script acts only through what a real person has: the bracelet's button, their arm
+(the scene's :class:`~laserturret.sim.person.Person`), their eyes (the dot, through the
+scene) and their ears (the base's sounds, :meth:`Scene.hear`). The plan says what they
+mean: a goal, a path (world frame, metres).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import itertools
+import math
+from collections.abc import Callable, Coroutine
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from laserturret.devices.feedback import Cue
+from laserturret.sim.scene import STEP_S, Scene
+
+#: A person takes this long to press the button after the robot is ready (s).
+THINK_S = 1.0
+#: Walking the dot along a path (m/s), as the thesis' users drew slowly.
+DRAW_SPEED_MPS = 0.3
+
+
+@dataclass(frozen=True, slots=True)
+class Plan:
+    """What the person means: where to send the robot, which path to draw (world)."""
+
+    goal_world: tuple[float, float]
+    path_world: tuple[tuple[float, float], ...]
+    points_world: tuple[tuple[float, float], ...]
+
+
+def _floor(scene: Scene, xy: tuple[float, float]) -> np.ndarray:
+    return scene.to_human(np.array([xy[0], xy[1], 0.0]))
+
+
+async def _relloc(scene: Scene) -> None:
+    """Press, follow the dot until the base says it is done; retry on a rejection."""
+    await asyncio.sleep(THINK_S)
+    while True:
+        await scene.press_button()
+        scene.person.follow_dot()
+        cue = await scene.hear(Cue.RELLOC_DONE, Cue.RELLOC_REJECTED)
+        if cue is Cue.RELLOC_DONE:
+            return
+        scene.person.rest()
+        await asyncio.sleep(THINK_S)
+
+
+async def _point_until_confirmed(scene: Scene, xy: tuple[float, float]) -> None:
+    scene.person.point_at(_floor(scene, xy))
+    await scene.hear(Cue.CONFIRMED)
+
+
+async def go_to_goal(scene: Scene, plan: Plan) -> None:
+    """Relloc, point at the goal until the beep, rest."""
+    await _relloc(scene)
+    await _point_until_confirmed(scene, plan.goal_world)
+    scene.person.rest()
+
+
+async def follow_trajectory(scene: Scene, plan: Plan) -> None:
+    """Relloc, hold the start, drag the dot along the path, hold the end."""
+    await _relloc(scene)
+    path = plan.path_world
+    await _point_until_confirmed(scene, path[0])
+    for a, b in itertools.pairwise(path):
+        steps = max(1, math.ceil(math.dist(a, b) / (DRAW_SPEED_MPS * STEP_S)))
+        for k in range(1, steps + 1):
+            f = k / steps
+            xy = (a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]))
+            scene.person.point_at(_floor(scene, xy), keep_correction=True)
+            await asyncio.sleep(STEP_S)
+    await scene.hear(Cue.CONFIRMED)
+    scene.person.rest()
+
+
+async def relloc_mark(scene: Scene, plan: Plan) -> None:
+    """Relloc, then stand and watch."""
+    await _relloc(scene)
+    scene.person.rest()
+
+
+async def follow_arm(scene: Scene, plan: Plan) -> None:
+    """Relloc, steer the dot to a few places for 2 s each, press the button to end."""
+    await _relloc(scene)
+    for xy in plan.points_world:
+        scene.person.point_at(_floor(scene, xy))
+        await asyncio.sleep(2.0)
+    scene.person.rest()
+    await scene.press_button()
+
+
+async def idle(scene: Scene, plan: Plan) -> None:
+    """Nothing to do (the turret draws alone)."""
+
+
+SCRIPTS: dict[str, Callable[[Scene, Plan], Coroutine[Any, Any, None]]] = {
+    "go-to-goal": go_to_goal,
+    "follow-trajectory": follow_trajectory,
+    "relloc-mark": relloc_mark,
+    "follow-arm": follow_arm,
+    "draw": idle,
+}
+
