@@ -214,7 +214,7 @@ class Daemon:
         fig: dict[str, Any] = {
             "phases_s": self.machine.phases_s() if self.machine is not None else {},
             "total_s": round(total_s, 3),
-            "states": [t.new for t in self.transitions],
+            "states": [t.new for t in self.machine.history] if self.machine else [],
             "tick_overruns": stats.overruns,
             "tick_lateness_p99_ms": round(stats.lateness_p99_ms, 3),
             "loop_stalls": robot.counters.stalls,
@@ -236,6 +236,8 @@ class Daemon:
         })
         if self.truth is not None:
             fig.update(self.truth.relloc_errors(r))
+            if self.truth.mark_error_m is not None:
+                fig["mark_error_m"] = self.truth.mark_error_m
         if outcome.goal_odom is not None:
             fig["goal_odom_m"] = [round(v, 4) for v in outcome.goal_odom]
         if outcome.drive is not None:

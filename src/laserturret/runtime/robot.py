@@ -381,7 +381,8 @@ class Robot:
             pan = self.beam.joints.pan_rad if self.beam.joints is not None else 0.0
             self.devices.servos.command(pan, self.models.turret.limits.tilt_min_rad,
                                         self.clock_ns())
-        if self.beam.on or self.beam.refused != refused:
+        if self.beam.on or self.beam.refused is None or \
+                self.beam.refused.reason is not refused.reason:
             _LOG.info("beam off", reason=refused.reason.value, detail=refused.detail)
         self.beam.on, self.beam.refused = False, refused
         key = refused.reason.value

@@ -9,7 +9,10 @@ simulator stays reachable as ``.sim`` / ``.board`` / ``.diode`` for the scene's 
 
 from __future__ import annotations
 
+import shutil
+import tempfile
 import time
+import uuid
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -36,6 +39,22 @@ SIM_IMU = "laserturret.runtime.simulated:SimulatedImu"
 SIM_LASER = "laserturret.runtime.simulated:SimulatedLaser"
 
 
+class _LinkDir:
+    """A private directory for a simulator's stable link (as udev's ``/dev/kobuki``):
+    an unplugged and re-plugged simulator comes back at the same path, a new pty behind
+    it, so the driver's reconnect finds it as it would find real hardware."""
+
+    def __init__(self, name: str) -> None:
+        self.dir = Path(tempfile.gettempdir()) / f"laserturret-sim-{uuid.uuid4().hex[:12]}"
+        self.path = self.dir / name
+
+    def create(self) -> None:
+        self.dir.mkdir(mode=0o700, exist_ok=True)
+
+    def remove(self) -> None:
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+
 class SimulatedServoBus:
     """The ``sim`` servo bus: :class:`SimServoBus` on a private pty (or at ``link``) with
     the real :class:`DynamixelServoBus` talking to it, both on the caller's loop (the
@@ -46,20 +65,29 @@ class SimulatedServoBus:
                  clock_ns: Callable[[], int] = time.monotonic_ns) -> None:
         self.config = config
         profile = get_profile(config.profile)
-        self.sim = SimServoBus(profile, ids=(config.pan.id, config.tilt.id), link=link,
+        self._links = _LinkDir("dynamixel") if link is None else None
+        self.sim = SimServoBus(profile, ids=(config.pan.id, config.tilt.id),
+                               link=link if self._links is None else self._links.path,
                                faults=faults, clock_ns=clock_ns,
                                baud_bps=config.baud or profile.default_baud)
         self.driver: DynamixelServoBus | None = None
 
     async def start(self) -> None:
         """Start the simulator, then the driver on its pty."""
+        if self._links is not None:
+            self._links.create()
         await self.sim.start()
         self.driver = DynamixelServoBus(self.config, port=self.sim.path)
         try:
             await self.driver.start()
         except BaseException:
-            await self.sim.close()
+            await self._close_sim()
             raise
+
+    async def _close_sim(self) -> None:
+        await self.sim.close()
+        if self._links is not None:
+            self._links.remove()
 
     def command(self, pan_rad: float, tilt_rad: float, stamp_ns: int) -> CommandResult:
         """See :meth:`DynamixelServoBus.command`."""
@@ -80,7 +108,7 @@ class SimulatedServoBus:
             if self.driver is not None:
                 await self.driver.close()
         finally:
-            await self.sim.close()
+            await self._close_sim()
 
 
 class SimulatedKobukiBase(KobukiDriver):
@@ -88,24 +116,30 @@ class SimulatedKobukiBase(KobukiDriver):
 
     def __init__(self, config: MobileBaseConfig, clock: Clock = time.monotonic_ns) -> None:
         super().__init__(config, "", clock=clock)
-        self.sim = KobukiSim(config.sim)
+        self._links = _LinkDir("kobuki")
+        self.sim = KobukiSim(config.sim, link=self._links.path)
 
     async def start(self) -> None:
         """Start the simulator, then the driver on its pty."""
+        self._links.create()
         await self.sim.start()
         self.port = self.sim.path
         try:
             await super().start()
         except BaseException:
-            await self.sim.close()
+            await self._close_sim()
             raise
+
+    async def _close_sim(self) -> None:
+        await self.sim.close()
+        self._links.remove()
 
     async def close(self) -> None:
         """Close the driver (which stops the base), then the simulator."""
         try:
             await super().close()
         finally:
-            await self.sim.close()
+            await self._close_sim()
 
 
 class SimulatedImu(MetaWearImu):

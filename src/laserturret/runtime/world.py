@@ -21,9 +21,9 @@ import numpy as np
 from laserturret.config import Settings
 from laserturret.config.servos import ServosConfig
 from laserturret.geometry.frames import Pose4, wrap_angle
-from laserturret.geometry.planes import FLOOR
+from laserturret.geometry.planes import FLOOR, Plane
 from laserturret.geometry.pointing import BodyMeasures, PointingModel
-from laserturret.geometry.turret import Unreachable
+from laserturret.geometry.turret import Turret, Unreachable
 from laserturret.relloc.solver import RellocResult
 from laserturret.runtime.compose import build_daemon_turret, build_mount, build_pointing
 from laserturret.runtime.demos.common import DemoOutcome
@@ -138,7 +138,9 @@ def build_world(settings: Settings, devices: Devices, demo: str, seed: int,
 
     goal = place(part.goal_min_m, part.goal_max_m)
     path = _path(rng, goal, floor, reachable_from_start)
-    points = tuple(place(part.goal_min_m, part.goal_max_m) for _ in range(3))
+    surface = turret.wall if wall and turret.wall is not None else FLOOR
+    points = (_wall_points(rng, surface, base0, turret) if surface is not FLOOR else
+              tuple((*place(part.goal_min_m, part.goal_max_m), 0.0) for _ in range(3)))
     height = float(rng.uniform(part.height_min_m, part.height_max_m))
     person_model = build_pointing(settings.body, settings.pointing)
     person_model = PointingModel(
@@ -154,9 +156,27 @@ def build_world(settings: Settings, devices: Devices, demo: str, seed: int,
         kobuki=kobuki, servos=devices.servos.sim, board=devices.imu.board,
         diode=devices.laser.diode, turret=turret,
         mounting=_mounting(settings.servos), mount=mount, person=person,
-        person_pose=person_pose, surface=turret.wall if wall and turret.wall else FLOOR,
+        person_pose=person_pose, surface=surface,
     )
     return SimWorld(scene, Plan(goal, path, points), demo)
+
+
+def _wall_points(rng: np.random.Generator, wall: Plane, base0: Pose4, turret: Turret
+                 ) -> tuple[tuple[float, float, float], ...]:
+    """Three places on the wall the turret can reach (below its beam's horizon)."""
+    n = np.asarray(wall.normal)
+    along = np.cross(n, (0.0, 0.0, 1.0))
+    along /= np.linalg.norm(along)
+    out: list[tuple[float, float, float]] = []
+    for _ in range(MAX_DRAWS):
+        p = (np.asarray(wall.point) + rng.uniform(-0.8, 0.8) * along
+             + np.array([0.0, 0.0, rng.uniform(0.1, 0.8) * turret.height_m]))
+        if not isinstance(turret.solve(p), Unreachable):
+            w = base0.apply(p)
+            out.append((float(w[0]), float(w[1]), float(w[2])))
+            if len(out) == 3:
+                return tuple(out)
+    raise WorldError("the turret reaches no part of the configured wall")
 
 
 def _mounting(cfg: ServosConfig) -> ServoMounting:
@@ -197,10 +217,20 @@ class SimTruth:
         self.world = world
         self.relloc_truth: Pose4 | None = None
 
+        self.mark_error_m: float | None = None
+
     def on_transition(self, t: Transition) -> None:
-        """The robot stands still until after relloc: snapshot the truth when it ends."""
+        """The robot stands still until after relloc: snapshot the truth when it ends;
+        when the user has been marked, how far the dot is from their feet."""
+        scene = self.world.scene
         if t.old == "relloc":
-            self.relloc_truth = self.world.scene.base_in_human()
+            self.relloc_truth = scene.base_in_human()
+        if t.old == "marking_realloc":
+            dot = scene.dot_world()
+            feet = scene.person_pose
+            self.mark_error_m = (None if dot is None else
+                                 round(math.hypot(float(dot[0]) - feet.tx,
+                                                  float(dot[1]) - feet.ty), 4))
 
     def relloc_errors(self, result: RellocResult | None) -> dict[str, float | None]:
         """User position error (m, as thesis 4.2) and yaw error (deg) of an estimate."""

@@ -108,7 +108,7 @@ class Person:
 
     def point_at(self, target_human: FloatArray, *, feedback: bool = True,
                  keep_correction: bool = False) -> None:
-        """Point at ``target_human`` (a floor point); with ``feedback`` they steer the
+        """Point at ``target_human`` (on the floor or a wall); with ``feedback`` they steer the
         visible dot onto it. ``keep_correction`` carries the learned correction over (a
         person who drags the dot along a path keeps compensating)."""
         self.activity = Activity.POINT
@@ -131,7 +131,6 @@ class Person:
             return
         if self.activity is Activity.POINT and self.feedback and seen_dot_human is not None:
             error = self._target - np.asarray(seen_dot_human, dtype=np.float64)
-            error[2] = 0.0
             self._correction = self._correction + self.traits.gain_per_s * dt_s * error
             norm = float(np.linalg.norm(self._correction))
             if norm > MAX_CORRECTION_M:

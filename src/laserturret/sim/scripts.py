@@ -32,7 +32,8 @@ class Plan:
 
     goal_world: tuple[float, float]
     path_world: tuple[tuple[float, float], ...]
-    points_world: tuple[tuple[float, float], ...]
+    points_world: tuple[tuple[float, float, float], ...]
+    """Places to steer the dot to in ``follow-arm`` (on the floor, or on the wall)."""
 
 
 def _floor(scene: Scene, xy: tuple[float, float]) -> np.ndarray:
@@ -89,8 +90,8 @@ async def relloc_mark(scene: Scene, plan: Plan) -> None:
 async def follow_arm(scene: Scene, plan: Plan) -> None:
     """Relloc, steer the dot to a few places for 2 s each, press the button to end."""
     await _relloc(scene)
-    for xy in plan.points_world:
-        scene.person.point_at(_floor(scene, xy))
+    for p in plan.points_world:
+        scene.person.point_at(scene.to_human(np.asarray(p, dtype=np.float64)))
         await asyncio.sleep(2.0)
     scene.person.rest()
     await scene.press_button()
