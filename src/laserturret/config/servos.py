@@ -48,7 +48,7 @@ class ServosConfig(Section):
     """
 
     backend: Literal["sim", "dynamixel"] = "sim"
-    port: str = Field("/dev/ttyUSB0", description="serial adapter (ignored by the sim)")
+    port: str = Field("/dev/dynamixel", description="serial adapter (ignored by the sim)")
     profile: Literal["ax12", "mx64-p1", "mx64-p2", "mx64-p2-p1"] = Field(
         "mx64-p2", description="mx64-p2-p1: 2.0 firmware speaking Protocol 1.0")
     baud: int = Field(0, ge=0, le=4_500_000, description="bit/s; 0 = the profile's default")

@@ -51,6 +51,8 @@ class RunOptions:
     wall: bool = False
     shape: str = "infinity"
     loops: int = 1
+    repeat: bool = False
+    """Run the demo again after it ends, until stopped (the service's way)."""
 
 
 @dataclass
@@ -143,56 +145,65 @@ class Daemon:
         self.robot = Robot(self.devices, self.models, notifier=notifier or Notifier())
         self.transitions: list[Transition] = []
         self.machine: StateMachine[Any] | None = None
+        #: Demo runs completed (more than one with ``repeat``).
+        self.runs = 0
 
     async def run(self, stop: asyncio.Event) -> RunReport:
-        """Start the devices, run the demo until it ends or ``stop`` is set, shut down.
+        """Start the devices, run the demo until it ends (with ``repeat``: again and again)
+        or ``stop`` is set, then shut down.
 
         Raises:
             DeviceError: a device did not start (nothing is left running).
         """
         started = time.monotonic()
         await self.robot.start()
-        tasks: list[asyncio.Task[Any]] = []
+        tick: asyncio.Future[Any] | None = None
+        demo: asyncio.Future[Any] | None = None
+        stopper: asyncio.Future[Any] | None = None
         outcome: DemoOutcome | None = None
         interrupted = False
         reason = ""
-        shutdown: ShutdownReport | None = None
         try:
             if self.world is not None:
                 self.world.start()
-            machine, coroutine = _demo_coroutine(self.robot, self.options, self.settings,
-                                                 self.transitions)
-            self.machine = machine
-            if self.truth is not None:
-                machine.add_listener(self.truth.on_transition)
-            tick = asyncio.ensure_future(self.robot.run())
-            demo = asyncio.ensure_future(coroutine)
-            stopper = asyncio.ensure_future(stop.wait())
-            tasks = [tick, demo, stopper]
-            await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
-            if demo.done():
+            tick = running = asyncio.ensure_future(self.robot.run())
+            stopper = stopping = asyncio.ensure_future(stop.wait())
+            while True:
+                machine, coroutine = _demo_coroutine(self.robot, self.options, self.settings,
+                                                     self.transitions)
+                self.machine = machine
+                if self.truth is not None:
+                    machine.add_listener(self.truth.on_transition)
+                demo = asyncio.ensure_future(coroutine)
+                await asyncio.wait([running, demo, stopping],
+                                   return_when=asyncio.FIRST_COMPLETED)
+                if not demo.done():
+                    break
                 try:
                     outcome = demo.result()
                     reason = outcome.reason
                 except DemoAborted as err:
-                    reason = str(err)
+                    outcome, reason = None, str(err)
                     _LOG.error("demo aborted", reason=reason)
-            elif tick.done():
-                reason = f"the tick stopped: {tick.exception()!r}"
+                self.runs += 1
+                if not self.options.repeat or stop.is_set() or running.done():
+                    break
+            if running.done() and not demo.done():
+                reason = f"the tick stopped: {running.exception()!r}"
                 _LOG.error("tick died", error=reason)
-            else:
-                interrupted = True
-                reason = "stopped by signal"
+            elif stop.is_set() and not demo.done():
+                interrupted, reason = True, "stopped by signal"
         finally:
-            for t in tasks:
-                t.cancel()
-            for t in tasks:
-                with contextlib.suppress(asyncio.CancelledError, Exception):
-                    await t
+            for t in (tick, demo, stopper):
+                if t is not None:
+                    t.cancel()
+                    with contextlib.suppress(asyncio.CancelledError, Exception):
+                        await t
             if self.world is not None:
                 await self.world.close()
             shutdown = await self._shutdown()
         figures = self._figures(outcome, time.monotonic() - started)
+        figures["runs"] = self.runs
         success = outcome is not None and outcome.success
         return RunReport(self.options.demo, success, interrupted, reason, shutdown, figures)
 

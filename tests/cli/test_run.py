@@ -1,0 +1,74 @@
+"""``laserturret run`` as a user runs it: a whole demo, --json, SIGTERM, bad usage."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+EXE = str(Path(sys.executable).with_name("laserturret"))
+#: Shorter shape and dwell so a whole demo is a few seconds of simulated life.
+FAST_ENV = {"LASERTURRET_TRAJECTORY__DURATION_S": "3.0", "LASERTURRET_DWELL__SAMPLES": "75"}
+
+
+def test_draw_prints_a_json_summary_and_exits_0() -> None:
+    r = subprocess.run([EXE, "run", "draw", "--shape", "circle", "--json"], capture_output=True,
+                       text=True, timeout=120, check=False, env={**os.environ, **FAST_ENV})
+    assert r.returncode == 0, r.stderr[-2000:]
+    summary = json.loads(r.stdout)
+    assert summary["success"] is True and summary["demo"] == "draw"
+    assert summary["shutdown"] == {"base_stopped": True, "laser_off": True,
+                                   "turret_parked": True}
+    assert summary["states"] == ["drawing", "done"]
+
+
+@pytest.mark.parametrize("phase", ["wait_button", "relloc"])
+def test_sigterm_stops_cleanly_with_a_shutdown_event_last(phase: str) -> None:
+    p = subprocess.Popen([EXE, "--log-format", "json", "run", "go-to-goal", "--json"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         env={**os.environ, **FAST_ENV})
+    assert p.stderr is not None
+    events = []
+    try:
+        for line in p.stderr:
+            event = json.loads(line)
+            events.append(event)
+            if event.get("event") == "state" and event.get("new") == phase:
+                p.send_signal(signal.SIGTERM)
+                break
+        out, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    tail = [json.loads(line) for line in err.splitlines() if line.startswith("{")]
+    assert p.returncode == 0, err[-2000:]
+    last = tail[-1]
+    assert last["event"] == "shutdown"
+    assert last["base_stopped"] is True and last["laser_off"] is True
+    assert last["turret_parked"] is True
+    summary = json.loads(out)
+    assert summary["interrupted"] is True and summary["states"][-1] == phase
+
+
+def test_bad_usage_exits_2() -> None:
+    r = subprocess.run([EXE, "run", "go-to-goal", "--seed", "-1"], capture_output=True,
+                       text=True, timeout=60, check=False)
+    assert r.returncode == 2 and "--seed" in r.stderr
+    r = subprocess.run([EXE, "run", "nonsense"], capture_output=True, text=True, timeout=60,
+                       check=False)
+    assert r.returncode == 2
+
+
+def test_a_device_that_does_not_start_exits_3(tmp_path: Path) -> None:
+    env = {**os.environ, "LASERTURRET_SERVOS__BACKEND": "dynamixel",
+           "LASERTURRET_SERVOS__PORT": str(tmp_path / "no-such-adapter")}
+    r = subprocess.run([EXE, "run", "draw"], capture_output=True, text=True, timeout=60,
+                       check=False, env=env)
+    assert r.returncode == 3, r.stderr[-2000:]
+    assert "no-such-adapter" in r.stderr

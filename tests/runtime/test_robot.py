@@ -1,0 +1,158 @@
+"""The robot's safety rules, each triggered and obeyed, on the simulated devices.
+
+The tick is stepped by hand (``Robot.step``) so each rule is seen in isolation; waits
+are only ever "at least this long" (load can only make a stale stream staler).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+from collections.abc import AsyncIterator
+from typing import Any
+
+import pytest
+
+from laserturret.config import Settings
+from laserturret.devices.imu import LinkState
+from laserturret.devices.kobuki.codec import BaseControl
+from laserturret.runtime.compose import build_devices, build_models
+from laserturret.runtime.robot import STALL_RECOVERY_TICKS, DemoAborted, Robot
+from laserturret.runtime.safety import BaseStop, BeamRefusal
+from laserturret.runtime.simulated import SimulatedImu, SimulatedKobukiBase, SimulatedLaser
+from laserturret.runtime.targets import Frame, Target
+from laserturret.runtime.tick import Tick
+from laserturret.sim.metawear_board import ScriptedMotion
+from laserturret.sim.scene import STEP_S
+
+STOPPED = BaseControl(0, 0)
+
+
+def tick(i: int, late_s: float = 0.0) -> Tick:
+    return Tick(i, i * 0.02, late_s)
+
+
+async def until(cond: Any, timeout_s: float = 20.0) -> None:
+    async with asyncio.timeout(timeout_s):
+        while not cond():
+            await asyncio.sleep(STEP_S)
+
+
+@pytest.fixture
+async def robot() -> AsyncIterator[Robot]:
+    settings = Settings(mobile_base={"max_speed_mps": 0.5, "sim": {"world": {
+        "walls_m": [[0.8, -2.0, 0.8, 2.0]], "drops_m": [[-2.0, -0.7, 2.0, -0.4]]}}})
+    r = Robot(build_devices(settings), build_models(settings))
+    await r.start()
+    try:
+        yield r
+    finally:
+        await r.close()
+
+
+def laser(r: Robot) -> SimulatedLaser:
+    assert isinstance(r.devices.laser, SimulatedLaser)
+    return r.devices.laser
+
+
+def kobuki(r: Robot) -> SimulatedKobukiBase:
+    assert isinstance(r.devices.base, SimulatedKobukiBase)
+    return r.devices.base
+
+
+async def test_beam_goes_on_only_inside_the_envelope(robot: Robot) -> None:
+    robot.laser_target = Target.at(Frame.BASE, (1.5, 0.3, 0.0))
+    robot.step(tick(0))
+    assert robot.beam.on and laser(robot).diode.on
+    for target, why in [
+        ((9.0, 0.0, 0.0), BeamRefusal.UNREACHABLE),      # beyond the configured range
+        ((1.0, 0.0, 0.5), BeamRefusal.OFF_SURFACE),      # above the floor, no wall allowed
+        ((3.0, 0.0, 0.1), BeamRefusal.OFF_SURFACE),      # on the wall, but not allowed
+        ((-1.5, 0.05, 0.0), BeamRefusal.UNREACHABLE),    # behind: past the pan limits
+        ((math.nan, 0.0, 0.0), BeamRefusal.OFF_SURFACE),
+    ]:
+        robot.laser_target = Target.at(Frame.BASE, target)
+        robot.step(tick(1))
+        assert not robot.beam.on and not laser(robot).diode.on, target
+        assert robot.beam.refused is not None and robot.beam.refused.reason is why, target
+
+
+async def test_a_human_target_needs_a_relloc_estimate(robot: Robot) -> None:
+    robot.laser_target = Target.at(Frame.HUMAN, (1.0, 0.0, 0.0))
+    robot.step(tick(0))
+    assert robot.beam.refused is not None
+    assert robot.beam.refused.reason is BeamRefusal.NO_RELLOC and not laser(robot).diode.on
+
+
+async def test_a_stalled_loop_holds_the_base_and_turns_the_beam_off(robot: Robot) -> None:
+    robot.laser_target = Target.at(Frame.BASE, (1.5, 0.0, 0.0))
+    robot.step(tick(0))
+    assert robot.beam.on
+    robot.step(tick(1, late_s=robot.models.runtime.loop_stall_s + 0.05))
+    assert BaseStop.LOOP_STALLED in robot.holds
+    assert not laser(robot).diode.on and robot.beam.refused is not None
+    assert robot.beam.refused.reason is BeamRefusal.STALLED
+    await until(lambda: kobuki(robot).sim.command == STOPPED)
+    for i in range(STALL_RECOVERY_TICKS):
+        robot.step(tick(2 + i))
+    assert BaseStop.LOOP_STALLED not in robot.holds and robot.beam.on
+
+
+async def test_stale_pointing_holds_the_base_while_the_user_steers(robot: Robot) -> None:
+    imu = robot.devices.imu
+    assert isinstance(imu, SimulatedImu)
+    # The arm points at the floor 2 m ahead: valid rays, until the stream stops.
+    imu.board.source = ScriptedMotion.still(robot.models.pointing.quat_pointing_at([2, 0, 0]))
+    await until(lambda: (robot.step(tick(0)), robot.last_valid_point_ns)[1] is not None)
+    robot.steering = True
+    robot.step(tick(0))
+    imu.board.data_loss_probability = 1.0  # the stream stops
+    await asyncio.sleep(robot.models.runtime.stale_pointing_s + 0.2)
+    robot.step(tick(0))
+    assert BaseStop.STALE_POINTING in robot.holds
+    await until(lambda: kobuki(robot).sim.command == STOPPED)
+    imu.board.data_loss_probability = 0.0
+    last = robot.last_valid_point_ns
+
+    def fresh() -> bool:
+        robot.step(tick(1))
+        return robot.last_valid_point_ns != last
+
+    await until(fresh)
+    assert BaseStop.STALE_POINTING not in robot.holds
+
+
+async def test_a_lost_imu_link_holds_the_base_until_it_is_back(robot: Robot) -> None:
+    imu = robot.devices.imu
+    assert isinstance(imu, SimulatedImu)
+    imu.board.drop_link()
+    await until(lambda: imu.link_state is not LinkState.STREAMING)
+    robot.step(tick(0))
+    assert BaseStop.IMU_LOST in robot.holds
+    await until(lambda: imu.link_state is LinkState.STREAMING)
+    robot.step(tick(1))
+    assert BaseStop.IMU_LOST not in robot.holds
+
+
+async def _drive(robot: Robot, goal: tuple[float, float]) -> None:
+    ticker = asyncio.ensure_future(robot.run())
+    try:
+        await robot.drive_to(goal)
+    finally:
+        ticker.cancel()
+        with pytest.raises(asyncio.CancelledError):
+            await ticker
+
+
+async def test_a_bumper_aborts_the_drive_and_the_base_stays_stopped(robot: Robot) -> None:
+    with pytest.raises(DemoAborted, match="safety"):
+        await _drive(robot, (2.0, 0.0))  # the wall at x = 0.8 is in the way
+    assert robot.devices.base.safety.latched and robot.devices.base.safety.bumper
+    await until(lambda: kobuki(robot).sim.command == STOPPED)
+
+
+async def test_a_cliff_aborts_the_drive(robot: Robot) -> None:
+    with pytest.raises(DemoAborted, match="safety"):
+        await _drive(robot, (0.0, -1.5))  # the drop at y = -0.4 .. -0.7
+    assert robot.devices.base.safety.latched
+    assert robot.devices.base.safety.cliff or robot.devices.base.safety.wheel_drop
