@@ -221,7 +221,8 @@ class Daemon:
     def _figures(self, outcome: DemoOutcome | None, total_s: float) -> dict[str, Any]:
         robot = self.robot
         stats = robot.tick_stats()
-        lat = np.asarray(robot.counters.imu_to_command_ns, dtype=np.float64) / 1e6
+        lat = np.asarray([c - s for s, c in robot.counters.steered_commands],
+                         dtype=np.float64) / 1e6
         fig: dict[str, Any] = {
             "phases_s": self.machine.phases_s() if self.machine is not None else {},
             "total_s": round(total_s, 3),

@@ -62,8 +62,8 @@ RELLOC_TAIL_S = 0.5
 DWELL_MEAN_SAMPLES = 25
 #: A stall hold is released after this many good ticks in a row (1 s at 50 Hz).
 STALL_RECOVERY_TICKS = 50
-#: Lateness percentiles are kept over this many ticks.
-LATENESS_WINDOW = 3000
+#: Steered commands kept for the IMU-to-command latency: 5 min at 50 Hz.
+LATENESS_WINDOW = 15_000
 
 
 class DemoAborted(LaserturretError):
@@ -139,7 +139,9 @@ class Counters:
     beam_refusals: dict[str, int] = field(default_factory=dict)
     stalls: int = 0
     holds: dict[str, int] = field(default_factory=dict)
-    imu_to_command_ns: deque[int] = field(default_factory=lambda: deque(maxlen=LATENESS_WINDOW))
+    #: ``(sample_stamp_ns, command_stamp_ns)`` of the commands that followed the arm.
+    steered_commands: deque[tuple[int, int]] = field(
+        default_factory=lambda: deque(maxlen=LATENESS_WINDOW))
 
 
 TickHook = Callable[[Tick, int], None]
@@ -352,7 +354,7 @@ class Robot:
         self.counters.beam_on_ticks += 1
         if self.laser_target is not None and self.laser_target.frame is Frame.HUMAN \
                 and self.pointed is not None and self.steering:
-            self.counters.imu_to_command_ns.append(now_ns - self.pointed.stamp_ns)
+            self.counters.steered_commands.append((self.pointed.stamp_ns, now_ns))
         for listener in self._dot_listeners:
             listener(now_ns, p_base)
 

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: Lateness samples kept for the statistics: 10 s at 50 Hz.
-STATS_WINDOW = 500
+#: Lateness samples kept for the statistics: 5 min at 50 Hz (120 kB).
+STATS_WINDOW = 15_000
 
 
 @dataclass(frozen=True, slots=True)
@@ -87,6 +87,14 @@ class Ticker:
             yield Tick(index, deadline, lateness)
             index += 1
             deadline += self.period_s
+
+    def lateness_ns(self) -> np.ndarray:
+        """Every lateness kept (the last :data:`STATS_WINDOW` ticks), in tick order, ns."""
+        n = min(self.ticks, STATS_WINDOW)
+        if self.ticks <= STATS_WINDOW:
+            return self._lateness_ns[:n].copy()
+        k = self.ticks % STATS_WINDOW
+        return np.concatenate([self._lateness_ns[k:], self._lateness_ns[:k]])
 
     def stats(self) -> TickStats:
         """Lateness over the last :data:`STATS_WINDOW` ticks, and the counters."""
