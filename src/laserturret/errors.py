@@ -73,6 +73,14 @@ class FramingError(ProtocolError):
     """A packet is truncated, too long or has an impossible field."""
 
 
+class RecordingError(ProtocolError):
+    """A recording file cannot be read: not MCAP, truncated, or another format version.
+
+    A file format is a protocol on disk, so it lives in this family; the message names
+    the file and the problem.
+    """
+
+
 # --- safety -------------------------------------------------------------------------
 
 

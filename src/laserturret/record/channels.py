@@ -1,0 +1,550 @@
+"""The recorded topics and the message builders the daemon calls on its 50 Hz path.
+
+Every topic a recording or the live view carries is listed in :data:`CHANNELS` with its
+kind: a Foxglove well-known schema (protobuf; frame transforms, scene entities, logs),
+so the file opens in Foxglove or Lichtblick with a 3D view and no set-up, or a JSON
+message with a JSON schema (plots and raw messages panels read those). Sinks refuse a
+topic that is not listed here and a message of the wrong kind for its topic.
+
+Builders are pure: plain floats, tuples or numpy arrays in, one message out, no I/O.
+The daemon logs the result with the same stamp::
+
+    sink.log(channels.DOT, channels.dot(stamp_ns, p_base), stamp_ns)
+
+Frames (see docs/frames.md): ``human`` is ``human_footprint`` (at the user's feet),
+``base_frame`` the turret base, ``odom`` the Kobuki's odometry origin and ``robot`` the
+Kobuki. Positions are metres, angles radians, quaternions ``(x, y, z, w)``. JSON
+builders turn NaN and infinity into ``null``: JSON has neither.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from foxglove.messages import (
+    ArrowPrimitive,
+    Color,
+    CylinderPrimitive,
+    FrameTransform,
+    FrameTransforms,
+    LinePrimitive,
+    LinePrimitiveLineType,
+    Log,
+    LogLevel,
+    Point3,
+    Pose,
+    Quaternion,
+    SceneEntity,
+    SceneEntityDeletion,
+    SceneEntityDeletionType,
+    SceneUpdate,
+    SpherePrimitive,
+    Timestamp,
+    Vector3,
+)
+from numpy.typing import ArrayLike
+
+from laserturret.relloc.solver import RellocResult
+
+JsonMessage = dict[str, Any]
+
+# --- frames -------------------------------------------------------------------------
+
+FRAME_HUMAN = "human"
+FRAME_BASE = "base_frame"
+FRAME_ODOM = "odom"
+FRAME_ROBOT = "robot"
+
+# --- topics -------------------------------------------------------------------------
+
+TRANSFORMS = "/tf"
+DOT = "/scene/dot"
+RAY = "/scene/ray"
+ROBOT = "/scene/robot"
+USER = "/scene/user"
+RELLOC_ESTIMATE = "/scene/relloc_estimate"
+PLANNED_PATH = "/scene/planned_path"
+LOG = "/log"
+IMU = "/imu"
+POINTING = "/pointing"
+LASER_TARGET = "/turret/target"
+JOINT_COMMAND = "/turret/joint_command"
+SERVO_READBACK = "/turret/servos"
+BASE_FEEDBACK = "/base/feedback"
+BASE_ODOMETRY = "/base/odometry"
+BASE_VELOCITY_COMMAND = "/base/velocity_command"
+RELLOC_INPUT = "/relloc/input"
+RELLOC_RESULT = "/relloc/result"
+STATE = "/state"
+SIM_TRUTH = "/sim/truth"
+POINTING_FEEDBACK_TRIAL = "/experiment/pointing_feedback/trial"
+RELLOC_TRIAL = "/experiment/relloc/trial"
+
+
+@dataclass(frozen=True, slots=True)
+class ChannelSpec:
+    """One topic: a Foxglove message class, or a JSON schema (then ``foxglove_type`` is None)."""
+
+    topic: str
+    description: str
+    foxglove_type: type | None = None
+    json_schema: Mapping[str, Any] | None = None
+
+    @property
+    def is_json(self) -> bool:
+        """True for a JSON channel."""
+        return self.foxglove_type is None
+
+
+# --- JSON schemas (draft 2020-12 subset that Foxglove reads) ------------------------
+
+_NUM = {"type": ["number", "null"]}
+_VEC2 = {"type": ["array", "null"], "items": {"type": "number"}, "minItems": 2, "maxItems": 2}
+_VEC3 = {"type": ["array", "null"], "items": {"type": "number"}, "minItems": 3, "maxItems": 3}
+_STR = {"type": ["string", "null"]}
+
+
+def _schema(title: str, props: Mapping[str, Any], required: Sequence[str] = ()) -> dict[str, Any]:
+    return {
+        "title": f"laserturret.{title}",
+        "type": "object",
+        "properties": dict(props),
+        "required": list(required or props),
+    }
+
+
+_JSON_SCHEMAS: dict[str, dict[str, Any]] = {
+    IMU: _schema("Imu", {"q_xyzw": {"type": "array", "items": {"type": "number"}}}),
+    POINTING: _schema(
+        "Pointing",
+        {"origin_human": _VEC3, "direction_human": _VEC3, "floor_human": _VEC3,
+         "floor_base": _VEC3, "miss": _STR},
+    ),
+    LASER_TARGET: _schema(
+        "LaserTarget", {"target_base": _VEC3, "laser_on": {"type": "boolean"}, "reason": _STR}
+    ),
+    JOINT_COMMAND: _schema(
+        "JointCommand", {"pan_rad": _NUM, "tilt_rad": _NUM, "clamped": {"type": "boolean"}}
+    ),
+    SERVO_READBACK: _schema(
+        "ServoReadback",
+        {"joint": {"type": "string"}, "position_rad": _NUM, "temperature_c": _NUM,
+         "voltage_v": _NUM, "load_fraction": _NUM},
+    ),
+    BASE_FEEDBACK: _schema(
+        "BaseFeedback",
+        {"bumper": {"type": "integer"}, "cliff": {"type": "integer"},
+         "wheel_drop": {"type": "integer"}, "buttons": {"type": "integer"},
+         "battery_v": _NUM, "charger": {"type": "integer"},
+         "overcurrent": {"type": "integer"}, "safety_latched": {"type": "boolean"}},
+    ),
+    BASE_ODOMETRY: _schema(
+        "BaseOdometry",
+        {"x_m": _NUM, "y_m": _NUM, "yaw_rad": _NUM, "v_mps": _NUM, "omega_radps": _NUM},
+    ),
+    BASE_VELOCITY_COMMAND: _schema("BaseVelocityCommand", {"v_mps": _NUM, "omega_radps": _NUM}),
+    RELLOC_INPUT: _schema(
+        "RellocInput",
+        {"t_s": {"type": "array"}, "dots_base": {"type": "array"},
+         "ray_origins_human": {"type": "array"}, "ray_directions_human": {"type": "array"}},
+    ),
+    RELLOC_RESULT: _schema(
+        "RellocResult",
+        {"accepted": {"type": "boolean"}, "reason": {"type": "string"},
+         "base_in_human": {"type": ["array", "null"]}, "residual_deg": _NUM,
+         "n_pairs": {"type": "integer"}, "n_outliers": {"type": "integer"}, "lag_s": _NUM,
+         "sigma_tx_m": _NUM, "sigma_ty_m": _NUM, "sigma_yaw_rad": _NUM, "span_deg": _NUM},
+    ),
+    STATE: _schema(
+        "State",
+        {"machine": {"type": "string"}, "previous": _STR, "state": {"type": "string"},
+         "detail": _STR},
+    ),
+    SIM_TRUTH: _schema(
+        "SimTruth",
+        {"base_in_human": {"type": ["array", "null"]}, "robot_odom": _VEC3,
+         "user_target_human": _VEC3},
+    ),
+    POINTING_FEEDBACK_TRIAL: _schema(
+        "PointingFeedbackTrial",
+        {"participant": {"type": "integer"}, "target_index": {"type": "integer"},
+         "repetition": {"type": "integer"}, "feedback": {"type": "boolean"},
+         "target_m": _VEC2, "t_s": {"type": "array", "items": {"type": "number"}},
+         "points_m": {"type": "array", "items": _VEC2}},
+    ),
+    RELLOC_TRIAL: _schema(
+        "RellocTrial",
+        {"participant": {"type": "integer"}, "position_index": {"type": "integer"},
+         "true_m": _VEC2, "estimate_m": _VEC2, "yaw_error_deg": _NUM, "residual_deg": _NUM,
+         "accepted": {"type": "boolean"}, "reason": {"type": "string"}},
+    ),
+}
+
+_DESCRIPTIONS: dict[str, str] = {
+    IMU: "bracelet orientation, sensor to IMU world, (x, y, z, w)",
+    POINTING: "pointing ray in human, its floor point in human and base_frame (m)",
+    LASER_TARGET: "where the dot should be, in base_frame (m); laser on or off and why",
+    JOINT_COMMAND: "pan and tilt sent to the servos (rad), after soft-limit clamping",
+    SERVO_READBACK: "a servo's read-back: position, temperature, voltage, load",
+    BASE_FEEDBACK: "Kobuki sensors: bumper, cliff, wheel drop bits, battery, safety latch",
+    BASE_ODOMETRY: "Kobuki odometry: pose in odom (m, rad) and velocities",
+    BASE_VELOCITY_COMMAND: "velocity commanded to the Kobuki (m/s, rad/s)",
+    RELLOC_INPUT: "the pairs handed to one relloc solve (dots in base_frame, rays in human)",
+    RELLOC_RESULT: "a relloc estimate: pose of base_frame in human (tx, ty, tz, yaw) and quality",
+    STATE: "state-machine transitions; they mark trials (the thesis' state topic)",
+    SIM_TRUTH: "simulated ground truth, when the run is simulated",
+    POINTING_FEEDBACK_TRIAL: "one pointing-feedback trial: 10 s of floor points in human (m)",
+    RELLOC_TRIAL: "one relloc-experiment trial: true and estimated user position (m)",
+}
+
+CHANNELS: dict[str, ChannelSpec] = {
+    spec.topic: spec
+    for spec in (
+        ChannelSpec(TRANSFORMS, "frames human, base_frame, odom, robot", FrameTransforms),
+        ChannelSpec(DOT, "the laser dot, in base_frame", SceneUpdate),
+        ChannelSpec(RAY, "the current pointing ray, in human", SceneUpdate),
+        ChannelSpec(ROBOT, "the Kobuki, in robot", SceneUpdate),
+        ChannelSpec(USER, "the user, in human", SceneUpdate),
+        ChannelSpec(RELLOC_ESTIMATE, "relloc's user position, 2-sigma ellipse", SceneUpdate),
+        ChannelSpec(PLANNED_PATH, "the path the Kobuki is to follow, in odom", SceneUpdate),
+        ChannelSpec(LOG, "log messages", Log),
+        *(
+            ChannelSpec(topic, _DESCRIPTIONS[topic], json_schema=schema)
+            for topic, schema in _JSON_SCHEMAS.items()
+        ),
+    )
+}
+
+# --- helpers ------------------------------------------------------------------------
+
+#: Ellipse half-axes of the relloc estimate, in standard deviations.
+ELLIPSE_SIGMAS = 2.0
+#: Kobuki body (m): radius and height of the cylinder drawn for it.
+ROBOT_RADIUS_M = 0.176
+ROBOT_HEIGHT_M = 0.09
+#: Diameter (m) of the drawn laser dot: the real one is a few mm, too small to see.
+DOT_DIAMETER_M = 0.05
+#: Length (m) of a ray drawn when it does not hit the floor.
+MISS_RAY_LENGTH_M = 3.0
+
+_RED = Color(r=1.0, g=0.1, b=0.1, a=1.0)
+_ORANGE = Color(r=1.0, g=0.6, b=0.0, a=1.0)
+_BLUE = Color(r=0.2, g=0.4, b=1.0, a=0.8)
+_GREY = Color(r=0.5, g=0.5, b=0.5, a=0.9)
+_GREEN = Color(r=0.1, g=0.8, b=0.3, a=0.35)
+_CYAN = Color(r=0.0, g=0.8, b=0.9, a=1.0)
+_IDENTITY = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
+
+
+def _stamp(stamp_ns: int) -> Timestamp:
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    return Timestamp(sec=sec, nsec=nsec)
+
+
+def _finite_list(v: ArrayLike | None, n: int | None = None) -> list[float] | None:
+    """A plain list of floats, or None when absent, of the wrong length or not finite."""
+    if v is None:
+        return None
+    a = np.asarray(v, dtype=np.float64).ravel()
+    if (n is not None and a.size != n) or not np.isfinite(a).all():
+        return None
+    return [float(c) for c in a]
+
+
+def _num(x: float | None) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def _xyz(v: ArrayLike) -> tuple[float, float, float]:
+    a = np.asarray(v, dtype=np.float64).ravel()
+    return float(a[0]), float(a[1]), float(a[2]) if a.size > 2 else 0.0
+
+
+def _point(v: ArrayLike) -> Point3:
+    x, y, z = _xyz(v)
+    return Point3(x=x, y=y, z=z)
+
+
+def _yaw_quat(yaw_rad: float) -> Quaternion:
+    return Quaternion(x=0.0, y=0.0, z=math.sin(yaw_rad / 2.0), w=math.cos(yaw_rad / 2.0))
+
+
+def _pose(position: ArrayLike, orientation: Quaternion = _IDENTITY) -> Pose:
+    x, y, z = _xyz(position)
+    return Pose(position=Vector3(x=x, y=y, z=z), orientation=orientation)
+
+
+def _entity(stamp_ns: int, frame_id: str, entity_id: str, **primitives: Any) -> SceneUpdate:
+    return SceneUpdate(
+        entities=[SceneEntity(timestamp=_stamp(stamp_ns), frame_id=frame_id, id=entity_id,
+                              **primitives)]
+    )
+
+
+def _deletion(stamp_ns: int, entity_id: str) -> SceneUpdate:
+    return SceneUpdate(
+        deletions=[SceneEntityDeletion(timestamp=_stamp(stamp_ns), id=entity_id,
+                                       type=SceneEntityDeletionType.MatchingId)]
+    )
+
+
+# --- Foxglove builders ----------------------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True)
+class Link:
+    """One frame transform: ``child`` placed in ``parent`` (``p_parent = R p_child + t``)."""
+
+    parent: str
+    child: str
+    translation_m: tuple[float, float, float]
+    rotation_xyzw: tuple[float, float, float, float]
+
+    @staticmethod
+    def planar(parent: str, child: str, x_m: float, y_m: float, yaw_rad: float,
+               z_m: float = 0.0) -> Link:
+        """A link that is a translation and a yaw about z (a relloc ``Pose4``, odometry)."""
+        half = yaw_rad / 2.0
+        return Link(parent, child, (float(x_m), float(y_m), float(z_m)),
+                    (0.0, 0.0, math.sin(half), math.cos(half)))
+
+
+def transforms(stamp_ns: int, links: Sequence[Link]) -> FrameTransforms:
+    """Topic :data:`TRANSFORMS`: the frame tree (e.g. human -> base_frame from relloc,
+    odom -> robot from odometry)."""
+    ts = _stamp(stamp_ns)
+    return FrameTransforms(
+        transforms=[
+            FrameTransform(
+                timestamp=ts, parent_frame_id=ln.parent, child_frame_id=ln.child,
+                translation=Vector3(x=ln.translation_m[0], y=ln.translation_m[1],
+                                    z=ln.translation_m[2]),
+                rotation=Quaternion(x=ln.rotation_xyzw[0], y=ln.rotation_xyzw[1],
+                                    z=ln.rotation_xyzw[2], w=ln.rotation_xyzw[3]),
+            )
+            for ln in links
+        ]
+    )
+
+
+def dot(stamp_ns: int, p_base: ArrayLike | None) -> SceneUpdate:
+    """Topic :data:`DOT`: the laser dot at ``p_base`` (m, base_frame); None removes it
+    (laser off)."""
+    if p_base is None:
+        return _deletion(stamp_ns, "dot")
+    size = Vector3(x=DOT_DIAMETER_M, y=DOT_DIAMETER_M, z=DOT_DIAMETER_M)
+    return _entity(stamp_ns, FRAME_BASE, "dot",
+                   spheres=[SpherePrimitive(pose=_pose(p_base), size=size, color=_RED)])
+
+
+def ray(stamp_ns: int, origin_human: ArrayLike, direction_human: ArrayLike,
+        hit_human: ArrayLike | None) -> SceneUpdate:
+    """Topic :data:`RAY`: the pointing ray from the eyes (m, human) to its floor point, or
+    :data:`MISS_RAY_LENGTH_M` along ``direction_human`` when it hits nothing."""
+    o = np.asarray(origin_human, dtype=np.float64)
+    if hit_human is None:
+        d = np.asarray(direction_human, dtype=np.float64)
+        norm = float(np.linalg.norm(d))
+        end = o + (d / norm * MISS_RAY_LENGTH_M if norm > 0.0 else 0.0)
+    else:
+        end = np.asarray(hit_human, dtype=np.float64)
+    line = LinePrimitive(type=LinePrimitiveLineType.LineStrip, thickness=0.01,
+                         points=[_point(o), _point(end)], color=_ORANGE)
+    return _entity(stamp_ns, FRAME_HUMAN, "ray", lines=[line])
+
+
+def robot(stamp_ns: int) -> SceneUpdate:
+    """Topic :data:`ROBOT`: the Kobuki body in its own frame (pose from :data:`TRANSFORMS`)."""
+    body = CylinderPrimitive(
+        pose=_pose((0.0, 0.0, ROBOT_HEIGHT_M / 2.0)),
+        size=Vector3(x=2 * ROBOT_RADIUS_M, y=2 * ROBOT_RADIUS_M, z=ROBOT_HEIGHT_M),
+        color=_GREY,
+    )
+    heading = ArrowPrimitive(pose=_pose((0.0, 0.0, ROBOT_HEIGHT_M)), shaft_length=0.25,
+                             shaft_diameter=0.02, head_length=0.08, head_diameter=0.06,
+                             color=_GREY)
+    return _entity(stamp_ns, FRAME_ROBOT, "robot", cylinders=[body], arrows=[heading])
+
+
+def user(stamp_ns: int, height_m: float) -> SceneUpdate:
+    """Topic :data:`USER`: the user standing at the origin of ``human``, ``height_m`` tall."""
+    body = CylinderPrimitive(pose=_pose((0.0, 0.0, height_m / 2.0)),
+                             size=Vector3(x=0.35, y=0.35, z=height_m), color=_BLUE)
+    facing = ArrowPrimitive(pose=_pose((0.0, 0.0, 0.02)), shaft_length=0.4,
+                            shaft_diameter=0.02, head_length=0.1, head_diameter=0.06,
+                            color=_BLUE)
+    return _entity(stamp_ns, FRAME_HUMAN, "user", cylinders=[body], arrows=[facing])
+
+
+def relloc_estimate(stamp_ns: int, x_m: float, y_m: float, yaw_rad: float,
+                    sigma_x_m: float, sigma_y_m: float,
+                    frame_id: str = FRAME_BASE) -> SceneUpdate:
+    """Topic :data:`RELLOC_ESTIMATE`: where relloc puts the user (m, in ``frame_id``,
+    facing ``yaw_rad``) with an ellipse of :data:`ELLIPSE_SIGMAS` standard deviations
+    along the frame's axes."""
+    sx = 2 * ELLIPSE_SIGMAS * (sigma_x_m if math.isfinite(sigma_x_m) else 0.0)
+    sy = 2 * ELLIPSE_SIGMAS * (sigma_y_m if math.isfinite(sigma_y_m) else 0.0)
+    ellipse = CylinderPrimitive(pose=_pose((x_m, y_m, 0.005)),
+                                size=Vector3(x=max(sx, 0.01), y=max(sy, 0.01), z=0.01),
+                                color=_GREEN)
+    heading = ArrowPrimitive(pose=_pose((x_m, y_m, 0.01), _yaw_quat(yaw_rad)),
+                             shaft_length=0.3, shaft_diameter=0.02, head_length=0.08,
+                             head_diameter=0.06, color=Color(r=0.1, g=0.8, b=0.3, a=1.0))
+    return _entity(stamp_ns, frame_id, "relloc_estimate", cylinders=[ellipse],
+                   arrows=[heading])
+
+
+def planned_path(stamp_ns: int, points_xy_m: ArrayLike,
+                 frame_id: str = FRAME_ODOM) -> SceneUpdate:
+    """Topic :data:`PLANNED_PATH`: the Kobuki's path, ``(N, 2)`` points (m, in
+    ``frame_id``); fewer than two points removes it."""
+    pts = np.asarray(points_xy_m, dtype=np.float64).reshape(-1, 2)
+    if len(pts) < 2:
+        return _deletion(stamp_ns, "planned_path")
+    line = LinePrimitive(type=LinePrimitiveLineType.LineStrip, thickness=0.02,
+                         points=[_point(p) for p in pts], color=_CYAN)
+    return _entity(stamp_ns, frame_id, "planned_path", lines=[line])
+
+
+_LEVELS = {
+    "debug": LogLevel.Debug, "info": LogLevel.Info, "warning": LogLevel.Warning,
+    "error": LogLevel.Error, "critical": LogLevel.Fatal,
+}
+
+
+def log_message(stamp_ns: int, level: str, text: str, name: str = "laserturret") -> Log:
+    """Topic :data:`LOG`: one log line; ``level`` is a logging level name."""
+    return Log(timestamp=_stamp(stamp_ns), level=_LEVELS.get(level.lower(), LogLevel.Unknown),
+               message=text, name=name)
+
+
+# --- JSON builders --------------------------------------------------------------------
+
+
+def imu(q_xyzw: ArrayLike) -> JsonMessage:
+    """Topic :data:`IMU`: a fused orientation, sensor to IMU world, scalar last."""
+    return {"q_xyzw": _finite_list(q_xyzw, 4) or []}
+
+
+def pointing(origin_human: ArrayLike | None, direction_human: ArrayLike | None,
+             floor_human: ArrayLike | None, floor_base: ArrayLike | None,
+             miss: str | None) -> JsonMessage:
+    """Topic :data:`POINTING`: ray (m, human; unit direction) and its floor point in human
+    and base_frame, or the reason there is none (``miss``)."""
+    return {
+        "origin_human": _finite_list(origin_human, 3),
+        "direction_human": _finite_list(direction_human, 3),
+        "floor_human": _finite_list(floor_human, 3),
+        "floor_base": _finite_list(floor_base, 3),
+        "miss": miss,
+    }
+
+
+def laser_target(target_base: ArrayLike | None, laser_on: bool,
+                 reason: str | None = None) -> JsonMessage:
+    """Topic :data:`LASER_TARGET`: the dot's goal (m, base_frame), laser state and why."""
+    return {"target_base": _finite_list(target_base, 3), "laser_on": bool(laser_on),
+            "reason": reason}
+
+
+def joint_command(pan_rad: float, tilt_rad: float, clamped: bool) -> JsonMessage:
+    """Topic :data:`JOINT_COMMAND`: the angles sent (rad) and whether limits clamped them."""
+    return {"pan_rad": _num(pan_rad), "tilt_rad": _num(tilt_rad), "clamped": bool(clamped)}
+
+
+def servo_readback(joint: str, position_rad: float, temperature_c: float, voltage_v: float,
+                   load_fraction: float) -> JsonMessage:
+    """Topic :data:`SERVO_READBACK`: one joint's health read (``joint`` is pan or tilt)."""
+    return {"joint": joint, "position_rad": _num(position_rad),
+            "temperature_c": _num(temperature_c), "voltage_v": _num(voltage_v),
+            "load_fraction": _num(load_fraction)}
+
+
+def base_feedback(bumper: int, cliff: int, wheel_drop: int, buttons: int, battery_v: float,
+                  charger: int, overcurrent: int, safety_latched: bool) -> JsonMessage:
+    """Topic :data:`BASE_FEEDBACK`: the Kobuki's sensor bits (as sent) and safety latch."""
+    return {"bumper": int(bumper), "cliff": int(cliff), "wheel_drop": int(wheel_drop),
+            "buttons": int(buttons), "battery_v": _num(battery_v), "charger": int(charger),
+            "overcurrent": int(overcurrent), "safety_latched": bool(safety_latched)}
+
+
+def base_odometry(x_m: float, y_m: float, yaw_rad: float, v_mps: float,
+                  omega_radps: float) -> JsonMessage:
+    """Topic :data:`BASE_ODOMETRY`: the Kobuki's pose in odom and its velocities."""
+    return {"x_m": _num(x_m), "y_m": _num(y_m), "yaw_rad": _num(yaw_rad),
+            "v_mps": _num(v_mps), "omega_radps": _num(omega_radps)}
+
+
+def base_velocity_command(v_mps: float, omega_radps: float) -> JsonMessage:
+    """Topic :data:`BASE_VELOCITY_COMMAND`: what the controller asked of the Kobuki."""
+    return {"v_mps": _num(v_mps), "omega_radps": _num(omega_radps)}
+
+
+def _rows(a: ArrayLike, width: int) -> list[list[float] | None]:
+    m = np.asarray(a, dtype=np.float64).reshape(-1, width)
+    return [_finite_list(row, width) for row in m]
+
+
+def relloc_input(t_s: ArrayLike, dots_base: ArrayLike, ray_origins_human: ArrayLike,
+                 ray_directions_human: ArrayLike) -> JsonMessage:
+    """Topic :data:`RELLOC_INPUT`: the pairs of one solve (``relloc.pairing.PairSet``):
+    ray stamps (s), dots (m, base_frame), ray origins (m) and unit directions (human)."""
+    t = np.asarray(t_s, dtype=np.float64).ravel()
+    return {"t_s": [_num(float(v)) for v in t], "dots_base": _rows(dots_base, 3),
+            "ray_origins_human": _rows(ray_origins_human, 3),
+            "ray_directions_human": _rows(ray_directions_human, 3)}
+
+
+def relloc_result(result: RellocResult) -> JsonMessage:
+    """Topic :data:`RELLOC_RESULT`: a solve's outcome; ``base_in_human`` is the pose of
+    base_frame in human as ``[tx, ty, tz, yaw]`` (m, rad) or null."""
+    pose = None if result.pose is None else _finite_list(result.pose.as_array(), 4)
+    return {"accepted": result.accepted, "reason": result.reason.name.lower(),
+            "base_in_human": pose, "residual_deg": _num(result.residual_deg),
+            "n_pairs": result.n_pairs, "n_outliers": result.n_outliers,
+            "lag_s": _num(result.lag_s), "sigma_tx_m": _num(result.sigma_tx_m),
+            "sigma_ty_m": _num(result.sigma_ty_m), "sigma_yaw_rad": _num(result.sigma_yaw_rad),
+            "span_deg": _num(result.span_deg)}
+
+
+def state(machine: str, previous: str | None, current: str,
+          detail: str | None = None) -> JsonMessage:
+    """Topic :data:`STATE`: one transition of the state machine ``machine``."""
+    return {"machine": machine, "previous": previous, "state": current, "detail": detail}
+
+
+def sim_truth(base_in_human: ArrayLike | None = None, robot_odom: ArrayLike | None = None,
+              user_target_human: ArrayLike | None = None) -> JsonMessage:
+    """Topic :data:`SIM_TRUTH`: the simulator's truth: pose of base_frame in human
+    ``[tx, ty, tz, yaw]``, robot ``[x, y, yaw]`` in odom, the simulated user's aim (m)."""
+    return {"base_in_human": _finite_list(base_in_human, 4),
+            "robot_odom": _finite_list(robot_odom, 3),
+            "user_target_human": _finite_list(user_target_human, 3)}
+
+
+def pointing_feedback_trial(participant: int, target_index: int, repetition: int,
+                            feedback: bool, target_m: ArrayLike, t_s: ArrayLike,
+                            points_m: ArrayLike) -> JsonMessage:
+    """Topic :data:`POINTING_FEEDBACK_TRIAL`: one trial of thesis 4.1: the target and the
+    pointed floor points ``(N, 2)`` (m, human; NaN rows become null) at times ``t_s`` (s from
+    the beep; 50 Hz, moving then holding, 10 s)."""
+    t = np.asarray(t_s, dtype=np.float64).ravel()
+    return {"participant": int(participant), "target_index": int(target_index),
+            "repetition": int(repetition), "feedback": bool(feedback),
+            "target_m": _finite_list(target_m, 2), "t_s": [_num(float(v)) for v in t],
+            "points_m": _rows(points_m, 2)}
+
+
+def relloc_trial(participant: int, position_index: int, true_m: ArrayLike,
+                 estimate_m: ArrayLike | None, yaw_error_deg: float | None,
+                 residual_deg: float | None, accepted: bool, reason: str) -> JsonMessage:
+    """Topic :data:`RELLOC_TRIAL`: one trial of thesis 4.2: where the user stood and where
+    relloc put them (m, base_frame), the yaw error and residual (deg)."""
+    return {"participant": int(participant), "position_index": int(position_index),
+            "true_m": _finite_list(true_m, 2), "estimate_m": _finite_list(estimate_m, 2),
+            "yaw_error_deg": _num(yaw_error_deg), "residual_deg": _num(residual_deg),
+            "accepted": bool(accepted), "reason": reason}

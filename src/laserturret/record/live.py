@@ -1,0 +1,58 @@
+"""The live view: the Foxglove WebSocket server of the foxglove-sdk, as a record sink.
+
+Foxglove (or Lichtblick) connects to ``ws://HOST:PORT`` and sees every topic of
+:data:`laserturret.record.channels.CHANNELS`, advertised from the start. The server
+runs on the SDK's own threads; messages reach it through the sink's worker thread, and
+a client that cannot keep up loses its oldest messages, never the daemon's time.
+"""
+
+from __future__ import annotations
+
+import foxglove
+from foxglove.websocket import WebSocketServer
+
+from laserturret.record.sink import DEFAULT_QUEUE_MESSAGES, ThreadedSink
+
+#: Localhost only unless configured otherwise: the stream shows where people stand.
+DEFAULT_HOST = "127.0.0.1"
+#: The Foxglove WebSocket protocol's customary port.
+DEFAULT_PORT = 8765
+
+
+class LiveServer(ThreadedSink):
+    """A :class:`~laserturret.record.sink.RecordSink` serving the Foxglove WebSocket
+    protocol on ``host:port`` (``port=0``: any free port, see :attr:`port`).
+
+    A port that cannot be bound leaves the sink ``failed`` (reason in
+    ``stats().error``) instead of raising.
+    """
+
+    def __init__(self, host: str = DEFAULT_HOST, port: int = DEFAULT_PORT, *,
+                 name: str = "laserturret",
+                 queue_messages: int = DEFAULT_QUEUE_MESSAGES) -> None:
+        super().__init__(f"live:{host}:{port}", queue_messages)
+        self.host = host
+        self._server: WebSocketServer | None = None
+        try:
+            self._server = foxglove.start_server(name=name, host=host, port=port,
+                                                 context=self.context)
+        except (OSError, RuntimeError) as err:
+            self._fail(f"cannot serve the live view on {host}:{port}: {err}")
+            return
+        self._start()
+
+    @property
+    def port(self) -> int | None:
+        """The port clients connect to; None when the server is not running."""
+        return None if self._server is None else self._server.port
+
+    @property
+    def url(self) -> str | None:
+        """``ws://host:port``, what the Foxglove app's "Open connection" asks for."""
+        port = self.port
+        return None if port is None else f"ws://{self.host}:{port}"
+
+    def _release(self) -> None:
+        server, self._server = self._server, None
+        if server is not None:
+            server.stop()

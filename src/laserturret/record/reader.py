@@ -1,0 +1,188 @@
+"""Reading a recording back: checks first, then decoded messages by topic.
+
+:func:`open_recording` refuses, with a :class:`~laserturret.errors.RecordingError` that
+names the file and the problem: a file that is not MCAP; a file without the MCAP
+footer (truncated: the recorder was killed or the disk filled up); a file that is MCAP
+but not a laserturret recording; a recording of another ``format_version``.
+
+Truncated files are refused by default because a replay or a report of half a run
+would be silently wrong. ``allow_truncated=True`` reads them anyway, record by record
+from the start, and stops quietly at the first incomplete record: what the recorder
+had flushed (all but the last second or so) comes back, and
+:attr:`Recording.truncated` says so.
+
+Messages come back as :class:`RecordedMessage`: JSON channels as dicts, Foxglove
+(protobuf) channels as dicts too (field names as in the schema, every field present).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+from google.protobuf.json_format import MessageToDict
+from mcap.exceptions import McapError
+from mcap.reader import McapReader, NonSeekingReader, make_reader
+from mcap_protobuf.decoder import DecoderFactory
+
+from laserturret.errors import RecordingError
+from laserturret.record.format import FORMAT_VERSION, MCAP_MAGIC, METADATA_NAME
+
+
+@dataclass(frozen=True, slots=True)
+class RecordedMessage:
+    """One message: its topic, the daemon's stamp (log time, ns) and the decoded body."""
+
+    topic: str
+    stamp_ns: int
+    message: dict[str, Any]
+
+
+def _is_complete(f: IO[bytes], size: int) -> bool:
+    if size < 2 * len(MCAP_MAGIC):
+        return False
+    f.seek(-len(MCAP_MAGIC), os.SEEK_END)
+    return f.read(len(MCAP_MAGIC)) == MCAP_MAGIC
+
+
+class Recording:
+    """An opened, checked recording; use as a context manager or call :meth:`close`."""
+
+    def __init__(self, path: Path, f: IO[bytes], truncated: bool,
+                 metadata: dict[str, str]) -> None:
+        self.path = path
+        self._file = f
+        self.truncated = truncated
+        self.metadata = metadata
+        self._protobuf = DecoderFactory()
+
+    @property
+    def format_version(self) -> str:
+        """The recording's format version (the current one, or it would not open)."""
+        return self.metadata["format_version"]
+
+    def _reader(self) -> McapReader:
+        self._file.seek(0)
+        if self.truncated:
+            return NonSeekingReader(self._file)
+        return make_reader(self._file)
+
+    def topics(self) -> dict[str, int]:
+        """Topics with their message counts (a truncated file is counted by reading it)."""
+        if not self.truncated:
+            summary = self._reader().get_summary()
+            if summary is not None and summary.statistics is not None:
+                counts = summary.statistics.channel_message_counts
+                return {ch.topic: counts.get(cid, 0) for cid, ch in summary.channels.items()}
+        out: dict[str, int] = {}
+        for m in self.messages():
+            out[m.topic] = out.get(m.topic, 0) + 1
+        return out
+
+    def messages(self, topics: Iterable[str] | str | None = None) -> Iterator[RecordedMessage]:
+        """Decoded messages in log-time order (file order when truncated), optionally of
+        some topics only.
+
+        Raises:
+            RecordingError: a record is corrupt (not merely cut off at the end).
+        """
+        wanted = {topics} if isinstance(topics, str) else None if topics is None else set(topics)
+        reader = self._reader()
+        try:
+            for schema, channel, message in reader.iter_messages(
+                topics=None if wanted is None else sorted(wanted)
+            ):
+                if wanted is not None and channel.topic not in wanted:
+                    continue
+                yield RecordedMessage(channel.topic, message.log_time,
+                                      self._decode(schema, channel, message.data))
+        except (McapError, EOFError, ValueError) as err:
+            if not self.truncated:
+                raise RecordingError(f"{self.path}: corrupt recording: {err}") from err
+            # A truncated file ends inside a record: what came before is all there is.
+
+    def _decode(self, schema: Any, channel: Any, data: bytes) -> dict[str, Any]:
+        if channel.message_encoding == "json":
+            try:
+                out: dict[str, Any] = json.loads(data)
+            except ValueError as err:
+                raise RecordingError(
+                    f"{self.path}: topic {channel.topic}: message is not JSON: {err}"
+                ) from err
+            return out
+        decoder = self._protobuf.decoder_for(channel.message_encoding, schema)
+        if decoder is None:
+            raise RecordingError(f"{self.path}: topic {channel.topic}: no decoder for "
+                                 f"encoding {channel.message_encoding!r}")
+        decoded: dict[str, Any] = MessageToDict(
+            decoder(data), preserving_proto_field_name=True,
+            always_print_fields_with_no_presence=True,
+        )
+        return decoded
+
+    def close(self) -> None:
+        """Close the file."""
+        self._file.close()
+
+    def __enter__(self) -> Recording:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        self.close()
+
+
+def _read_metadata(path: Path, f: IO[bytes], truncated: bool) -> dict[str, str]:
+    f.seek(0)
+    reader: McapReader = NonSeekingReader(f) if truncated \
+        else make_reader(f)
+    try:
+        for record in reader.iter_metadata():
+            if record.name == METADATA_NAME:
+                return dict(record.metadata)
+    except (McapError, EOFError, ValueError) as err:
+        if not truncated:
+            raise RecordingError(f"{path}: corrupt MCAP file: {err}") from err
+    raise RecordingError(
+        f"{path}: an MCAP file, but not a laserturret recording (no {METADATA_NAME!r} "
+        "metadata record)"
+    )
+
+
+def open_recording(path: str | os.PathLike[str], *, allow_truncated: bool = False) -> Recording:
+    """Open and check a recording.
+
+    Raises:
+        RecordingError: unreadable, not MCAP, truncated (unless ``allow_truncated``), not a
+            laserturret recording, or another format version; the message says which.
+    """
+    p = Path(path)
+    try:
+        f: IO[bytes] = open(p, "rb")  # noqa: SIM115 - owned by the Recording
+    except OSError as err:
+        raise RecordingError(f"{p}: cannot open: {err.strerror or err}") from err
+    try:
+        size = os.fstat(f.fileno()).st_size
+        if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            raise RecordingError(f"{p}: not an MCAP file (it does not start with the MCAP magic)")
+        truncated = not _is_complete(f, size)
+        if truncated and not allow_truncated:
+            raise RecordingError(
+                f"{p}: truncated MCAP file (no footer: the recording did not finish, after a "
+                "crash or a full disk); what was flushed can be read with allow_truncated"
+            )
+        metadata = _read_metadata(p, f, truncated)
+        version = metadata.get("format_version")
+        if version != FORMAT_VERSION:
+            raise RecordingError(
+                f"{p}: recording format version {version!r}, this laserturret reads "
+                f"{FORMAT_VERSION!r} (written by laserturret "
+                f"{metadata.get('software_version', 'unknown')})"
+            )
+    except BaseException:
+        f.close()
+        raise
+    return Recording(p, f, truncated, metadata)

@@ -1,0 +1,171 @@
+"""Recording to an MCAP file with the foxglove-sdk writer, off the event loop.
+
+The file is written by the sink's worker thread (see :mod:`laserturret.record.sink`).
+Chunks are small (:data:`CHUNK_BYTES`) and the writer is flushed and the file synced
+every :data:`FLUSH_INTERVAL_S`, so a crash or a power cut loses at most the last
+second; what was written reads back with ``open_recording(..., allow_truncated=True)``.
+
+A path that cannot be created (missing directory, no permission, an existing file: a
+recording is never overwritten) or a write that fails (disk full) stops the recording:
+one error is logged, ``stats().status`` becomes ``failed`` with the reason in
+``stats().error``, later messages are counted as dropped, and nothing is raised into
+the daemon. The SDK writes to the file through :class:`_GuardedFile`, which is how the
+OS error is seen: the SDK itself only prints it.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import os
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import BinaryIO
+
+import foxglove
+from foxglove.mcap import MCAPCompression, MCAPWriteOptions, MCAPWriter
+
+from laserturret import __version__
+from laserturret.record.format import FORMAT_VERSION, METADATA_NAME
+from laserturret.record.sink import DEFAULT_QUEUE_MESSAGES, ThreadedSink
+
+#: Target uncompressed chunk size. A go-to-goal run writes about 100 kB/s before
+#: compression, so a chunk closes about every 0.3 s; small chunks bound what a crash
+#: loses, at some cost in compression.
+CHUNK_BYTES = 32 * 1024
+
+#: The writer finishes the open chunk and the file is fsync'ed this often (s).
+FLUSH_INTERVAL_S = 1.0
+
+Opener = Callable[[Path], BinaryIO]
+
+
+def _create_exclusive(path: Path) -> BinaryIO:
+    return open(path, "xb")  # closed by the recorder
+
+
+class _GuardedFile:
+    """The file the SDK writes to; it remembers the first OS error (then re-raises it so
+    the SDK stops writing too)."""
+
+    def __init__(self, raw: BinaryIO) -> None:
+        self.raw = raw
+        self.error: OSError | None = None
+
+    def write(self, data: bytes | bytearray) -> int:
+        try:
+            return self.raw.write(data)
+        except OSError as err:
+            self.error = self.error or err
+            raise
+
+    def seek(self, offset: int, whence: int = 0) -> int:
+        return self.raw.seek(offset, whence)
+
+    def flush(self) -> None:
+        try:
+            self.raw.flush()
+        except OSError as err:
+            self.error = self.error or err
+            raise
+
+    def sync(self) -> None:
+        """Push the file to the disk (``flush`` only reaches the OS)."""
+        self.flush()
+        try:
+            os.fsync(self.raw.fileno())
+        except OSError as err:
+            self.error = self.error or err
+            raise
+        except (AttributeError, ValueError):
+            pass  # not a real file (a test double): nothing to sync
+
+
+def _describe(path: Path, err: OSError) -> str:
+    reason = err.strerror or str(err)
+    return f"cannot write the recording {path}: {reason}"
+
+
+class McapRecorder(ThreadedSink):
+    """A :class:`~laserturret.record.sink.RecordSink` writing one MCAP file.
+
+    ``metadata`` goes into the file's :data:`~laserturret.record.format.METADATA_NAME`
+    record next to ``format_version``, ``software_version`` and ``started_utc``; by
+    convention ``config`` holds the resolved configuration as JSON. Check
+    ``stats().status`` after construction: a path that cannot be created leaves the
+    recorder ``failed`` rather than raising. ``opener`` (how the file is created) is the
+    test seam for disk errors.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], metadata: Mapping[str, str], *,
+                 chunk_bytes: int = CHUNK_BYTES, flush_interval_s: float = FLUSH_INTERVAL_S,
+                 queue_messages: int = DEFAULT_QUEUE_MESSAGES,
+                 opener: Opener = _create_exclusive) -> None:
+        self.path = Path(path)
+        super().__init__(f"mcap:{self.path.name}", queue_messages)
+        self._flush_interval_s = flush_interval_s
+        self._last_flush = self._clock()
+        self._file: _GuardedFile | None = None
+        self._writer: MCAPWriter | None = None
+        try:
+            self._file = _GuardedFile(opener(self.path))
+        except OSError as err:
+            self._fail(_describe(self.path, err))
+            return
+        options = MCAPWriteOptions(
+            compression=MCAPCompression.Zstd,
+            chunk_size=chunk_bytes,
+            # 0: compress in the writer thread; the default spawns one thread per core.
+            compression_threads=0,
+        )
+        record = {
+            **metadata,
+            "format_version": FORMAT_VERSION,
+            "software_version": __version__,
+            "started_utc": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+        }
+        try:
+            self._writer = foxglove.open_mcap(self._file, context=self.context,
+                                              writer_options=options)
+            self._writer.write_metadata(METADATA_NAME, record)
+        except (OSError, RuntimeError) as err:
+            self._fail(self._error_text(err))
+            self._release()
+            return
+        self._start()
+
+    def _error_text(self, err: BaseException) -> str:
+        if self._file is not None and self._file.error is not None:
+            return _describe(self.path, self._file.error)
+        return f"cannot write the recording {self.path}: {err}"
+
+    def _io_failed(self) -> str | None:
+        if self._file is not None and self._file.error is not None:
+            return _describe(self.path, self._file.error)
+        return None
+
+    def _periodic(self) -> None:
+        now = self._clock()
+        if now - self._last_flush < self._flush_interval_s or self._writer is None:
+            return
+        self._last_flush = now
+        try:
+            self._writer.flush()
+            if self._file is not None:
+                self._file.sync()
+        except (OSError, RuntimeError) as err:
+            self._fail(self._error_text(err))
+
+    def _release(self) -> None:
+        writer, self._writer = self._writer, None
+        if writer is not None:
+            try:
+                writer.close()
+            except (OSError, RuntimeError) as err:
+                # The file stays without its summary: readable as a truncated recording.
+                self._fail(self._error_text(err))
+        file, self._file = self._file, None
+        if file is not None:
+            try:
+                file.raw.close()
+            except OSError as err:
+                self._fail(_describe(self.path, err))

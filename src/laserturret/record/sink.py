@@ -1,0 +1,289 @@
+"""The recorder role: where the daemon's messages go, without ever holding up a tick.
+
+:class:`RecordSink` is the role's interface. Its implementations (an MCAP file, the
+Foxglove live server, a fan-out of several) share :class:`ThreadedSink`: ``log`` only
+puts the message on a bounded queue; one worker thread per sink encodes it and hands it
+to the foxglove-sdk. A full queue drops the message and counts it; a sink that failed
+(disk full, path unwritable, port taken) counts the messages it no longer takes. No
+call raises into the caller.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from enum import StrEnum
+from typing import Any, Protocol, runtime_checkable
+
+import foxglove
+
+from laserturret.log import get_logger
+from laserturret.record.channels import CHANNELS, ChannelSpec
+
+_LOG = get_logger("record")
+
+#: Messages a sink's queue holds: 4 s of a go-to-goal run (about 300 messages/s), so a
+#: writer stalled by a slow SD card for a moment loses nothing.
+DEFAULT_QUEUE_MESSAGES = 1200
+
+#: The worker wakes at least this often to run its periodic work (the MCAP flush).
+WORKER_WAKE_S = 0.1
+
+#: How long ``close`` waits for the worker to drain the queue and finish.
+CLOSE_TIMEOUT_S = 10.0
+
+
+class SinkStatus(StrEnum):
+    """A sink's life: running, stopped by an error (see ``error``), or closed."""
+
+    RUNNING = "running"
+    FAILED = "failed"
+    CLOSED = "closed"
+
+
+@dataclass(frozen=True, slots=True)
+class SinkStats:
+    """Counters of one sink since it was made.
+
+    ``written``: messages handed to the foxglove-sdk; ``dropped``: refused because the
+    queue was full or the sink had failed or closed; ``rejected``: an unknown topic, a
+    message of the wrong kind for its topic, or JSON that cannot be encoded (NaN).
+    """
+
+    status: SinkStatus
+    written: int
+    dropped: int
+    rejected: int
+    error: str | None
+
+
+@runtime_checkable
+class RecordSink(Protocol):
+    """Where recorded messages go.
+
+    ``log(topic, message, stamp_ns)`` is called from the 50 Hz tick: it never blocks
+    (a queue put) and never raises. ``topic`` is one of
+    :data:`laserturret.record.channels.CHANNELS`, ``message`` what that topic's builder
+    returns, ``stamp_ns`` the daemon's ``time.monotonic_ns()`` stamp, written as the
+    message's log time. ``close()`` blocks until what was queued is written (at most
+    :data:`CLOSE_TIMEOUT_S`); call it once, at shutdown, off the event loop.
+    """
+
+    def log(self, topic: str, message: object, stamp_ns: int) -> None:
+        """Queue one message; never blocks, never raises."""
+        ...
+
+    def close(self) -> None:
+        """Write what is queued and release the sink; idempotent."""
+        ...
+
+    def stats(self) -> SinkStats:
+        """Counters and status."""
+        ...
+
+
+_Item = tuple[str, object, int]
+_STOP = ("", None, 0)
+
+
+class ThreadedSink:
+    """Common part of the sinks: the queue, the worker thread, channels and counters.
+
+    A subclass opens its foxglove sink on ``self.context`` in ``__init__`` (calling
+    :meth:`_fail` instead of raising when that fails), then calls :meth:`_start`. It may
+    override :meth:`_periodic` (run in the worker at least every
+    :data:`WORKER_WAKE_S`), :meth:`_io_failed` (True once its output broke) and
+    :meth:`_release` (close the foxglove sink, in the worker, after the last message).
+    """
+
+    def __init__(self, name: str, queue_messages: int = DEFAULT_QUEUE_MESSAGES,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.name = name
+        self.context = foxglove.Context()
+        self._clock = clock
+        self._queue: queue.Queue[_Item] = queue.Queue(maxsize=queue_messages)
+        self._status = SinkStatus.RUNNING
+        self._error: str | None = None
+        self._written = 0
+        self._dropped = 0
+        self._rejected = 0
+        # Messages still queued when the sink failed: counted by the worker, apart from
+        # ``_dropped`` (the caller's thread), so neither counter is updated by two threads.
+        self._skipped = 0
+        self._warned_topics: set[str] = set()
+        self._channels: dict[str, Any] = {}
+        self._thread: threading.Thread | None = None
+        self._close_lock = threading.Lock()
+
+    # --- called by the daemon --------------------------------------------------------
+
+    def log(self, topic: str, message: object, stamp_ns: int) -> None:
+        """Queue one message for the worker; see :class:`RecordSink`."""
+        if self._status is not SinkStatus.RUNNING:
+            self._dropped += 1
+            return
+        try:
+            self._queue.put_nowait((topic, message, stamp_ns))
+        except queue.Full:
+            self._dropped += 1
+
+    def close(self) -> None:
+        """Drain the queue, release the output, stop the worker; idempotent."""
+        with self._close_lock:
+            thread, self._thread = self._thread, None
+            if self._status is SinkStatus.RUNNING:
+                self._status = SinkStatus.CLOSED
+            if thread is None:
+                return
+            # The worker takes items until it sees this one; the put may wait for room.
+            try:
+                self._queue.put(_STOP, timeout=CLOSE_TIMEOUT_S)
+            except queue.Full:
+                self._fail("the writer did not drain its queue in time at close")
+            thread.join(CLOSE_TIMEOUT_S)
+
+    def stats(self) -> SinkStats:
+        """Counters and status."""
+        return SinkStats(self._status, self._written, self._dropped + self._skipped,
+                         self._rejected, self._error)
+
+    @property
+    def status(self) -> SinkStatus:
+        """Running, failed or closed."""
+        return self._status
+
+    # --- for subclasses --------------------------------------------------------------
+
+    def _start(self) -> None:
+        if self._status is not SinkStatus.RUNNING:
+            return
+        for spec in CHANNELS.values():
+            self._channels[spec.topic] = self._make_channel(spec)
+        self._thread = threading.Thread(target=self._run, name=f"record-{self.name}",
+                                        daemon=True)
+        self._thread.start()
+
+    def _fail(self, error: str) -> None:
+        """Stop taking messages, with one clear error logged."""
+        if self._status is SinkStatus.FAILED:
+            return
+        self._status = SinkStatus.FAILED
+        self._error = error
+        _LOG.error("recording stopped", sink=self.name, error=error)
+
+    def _periodic(self) -> None:
+        """Periodic work in the worker thread (default: none)."""
+
+    def _io_failed(self) -> str | None:
+        """The output's error, once it broke (default: never)."""
+        return None
+
+    def _release(self) -> None:
+        """Close the foxglove sink (default: nothing to close)."""
+
+    # --- the worker ------------------------------------------------------------------
+
+    def _make_channel(self, spec: ChannelSpec) -> Any:
+        if spec.foxglove_type is None:
+            return foxglove.Channel(spec.topic, schema=dict(spec.json_schema or {}),
+                                    context=self.context,
+                                    metadata={"description": spec.description})
+        channel_cls = getattr(foxglove.channels, f"{spec.foxglove_type.__name__}Channel")
+        return channel_cls(spec.topic, context=self.context,
+                           metadata={"description": spec.description})
+
+    def _run(self) -> None:
+        last_periodic = self._clock()
+        try:
+            while True:
+                try:
+                    item = self._queue.get(timeout=WORKER_WAKE_S)
+                except queue.Empty:
+                    item = None
+                if item is _STOP:
+                    break
+                if item is not None:
+                    if self._status is SinkStatus.FAILED:
+                        self._skipped += 1
+                    else:
+                        self._write(*item)
+                now = self._clock()
+                if now - last_periodic >= WORKER_WAKE_S and self._status is not SinkStatus.FAILED:
+                    last_periodic = now
+                    self._periodic()
+                broken = self._io_failed()
+                if broken is not None:
+                    self._fail(broken)
+        except Exception as err:  # a recorder bug must not stop the robot
+            self._fail(f"writer thread crashed: {err!r}")
+        finally:
+            self._release()
+
+    def _write(self, topic: str, message: object, stamp_ns: int) -> None:
+        spec = CHANNELS.get(topic)
+        if spec is None:
+            self._reject(topic, "unknown topic")
+            return
+        channel = self._channels[topic]
+        if spec.foxglove_type is None:
+            if not isinstance(message, dict):
+                self._reject(topic, f"expected a dict, got {type(message).__name__}")
+                return
+            try:
+                data = json.dumps(message, allow_nan=False, separators=(",", ":"))
+            except (TypeError, ValueError) as err:
+                self._reject(topic, f"not JSON: {err}")
+                return
+            channel.log(data.encode(), log_time=stamp_ns)
+        elif isinstance(message, spec.foxglove_type):
+            channel.log(message, log_time=stamp_ns)
+        else:
+            self._reject(topic, f"expected {spec.foxglove_type.__name__}, "
+                                f"got {type(message).__name__}")
+            return
+        self._written += 1
+
+    def _reject(self, topic: str, why: str) -> None:
+        self._rejected += 1
+        if topic not in self._warned_topics:
+            self._warned_topics.add(topic)
+            _LOG.warning("recording refused a message", sink=self.name, topic=topic, why=why)
+
+
+class FanOut:
+    """Several sinks behind one :class:`RecordSink` (the MCAP file and the live view)."""
+
+    def __init__(self, *sinks: RecordSink) -> None:
+        self.sinks = sinks
+
+    def log(self, topic: str, message: object, stamp_ns: int) -> None:
+        """Queue the message on every sink."""
+        for sink in self.sinks:
+            sink.log(topic, message, stamp_ns)
+
+    def close(self) -> None:
+        """Close every sink."""
+        for sink in self.sinks:
+            sink.close()
+
+    def stats(self) -> SinkStats:
+        """Summed counters; failed if any sink failed (the first error)."""
+        parts = [s.stats() for s in self.sinks]
+        failed = [p for p in parts if p.status is SinkStatus.FAILED]
+        if failed:
+            status = SinkStatus.FAILED
+        elif parts and all(p.status is SinkStatus.CLOSED for p in parts):
+            status = SinkStatus.CLOSED
+        else:
+            status = SinkStatus.RUNNING
+        return SinkStats(
+            status,
+            sum(p.written for p in parts),
+            sum(p.dropped for p in parts),
+            sum(p.rejected for p in parts),
+            failed[0].error if failed else None,
+        )
