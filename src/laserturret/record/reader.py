@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import os
+import struct
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -93,14 +94,17 @@ class Recording:
         wanted = {topics} if isinstance(topics, str) else None if topics is None else set(topics)
         reader = self._reader()
         try:
+            # Log-time order needs every message first; a truncated file would then
+            # raise at its cut before yielding any. Its file order is the time order.
             for schema, channel, message in reader.iter_messages(
-                topics=None if wanted is None else sorted(wanted)
+                topics=None if wanted is None else sorted(wanted),
+                log_time_order=not self.truncated,
             ):
                 if wanted is not None and channel.topic not in wanted:
                     continue
                 yield RecordedMessage(channel.topic, message.log_time,
                                       self._decode(schema, channel, message.data))
-        except (McapError, EOFError, ValueError) as err:
+        except (McapError, EOFError, ValueError, struct.error) as err:
             if not self.truncated:
                 raise RecordingError(f"{self.path}: corrupt recording: {err}") from err
             # A truncated file ends inside a record: what came before is all there is.
@@ -143,7 +147,7 @@ def _read_metadata(path: Path, f: IO[bytes], truncated: bool) -> dict[str, str]:
         for record in reader.iter_metadata():
             if record.name == METADATA_NAME:
                 return dict(record.metadata)
-    except (McapError, EOFError, ValueError) as err:
+    except (McapError, EOFError, ValueError, struct.error) as err:
         if not truncated:
             raise RecordingError(f"{path}: corrupt MCAP file: {err}") from err
     raise RecordingError(

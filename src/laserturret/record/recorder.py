@@ -72,12 +72,14 @@ class _GuardedFile:
         """Push the file to the disk (``flush`` only reaches the OS)."""
         self.flush()
         try:
-            os.fsync(self.raw.fileno())
+            fd = self.raw.fileno()
+        except (AttributeError, OSError, ValueError):
+            return  # not an OS file (an in-memory stream): nothing to sync
+        try:
+            os.fsync(fd)
         except OSError as err:
             self.error = self.error or err
             raise
-        except (AttributeError, ValueError):
-            pass  # not a real file (a test double): nothing to sync
 
 
 def _describe(path: Path, err: OSError) -> str:

@@ -1,0 +1,92 @@
+"""Channel builders: pure, finite, the right kind for their topic."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+from foxglove.messages import FrameTransforms, Log, SceneUpdate
+from hypothesis import given
+from hypothesis import strategies as st
+from mcap_protobuf.decoder import DecoderFactory
+
+from laserturret.record import channels as ch
+
+
+def _decode(msg: SceneUpdate | FrameTransforms | Log) -> object:
+    """Round-trip a Foxglove message through its protobuf schema, as a reader would."""
+    from google.protobuf.json_format import MessageToDict
+    from mcap.records import Schema
+
+    s = type(msg).get_schema()
+    schema = Schema(id=1, name=s.name, encoding=s.encoding, data=s.data)
+    decoder = DecoderFactory().decoder_for("protobuf", schema)
+    assert decoder is not None
+    return MessageToDict(decoder(msg.encode()), preserving_proto_field_name=True)
+
+
+def test_every_topic_has_a_kind_and_json_topics_a_titled_object_schema() -> None:
+    for spec in ch.CHANNELS.values():
+        assert spec.topic.startswith("/") and spec.description
+        if spec.is_json:
+            assert spec.json_schema is not None
+            assert spec.json_schema["type"] == "object"
+            assert spec.json_schema["title"].startswith("laserturret.")
+        else:
+            assert spec.foxglove_type in (SceneUpdate, FrameTransforms, Log)
+
+
+def test_trial_topics_are_the_agreed_names() -> None:
+    assert ch.POINTING_FEEDBACK_TRIAL == "/experiment/pointing_feedback/trial"
+    assert ch.RELLOC_TRIAL == "/experiment/relloc/trial"
+    assert ch.STATE == "/state"
+
+
+@given(st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=3, max_size=3))
+def test_json_builders_never_emit_nan(v: list[float]) -> None:
+    msg = ch.pointing(v, v, v, v, None)
+    json.dumps(msg, allow_nan=False)
+    finite = all(math.isfinite(c) for c in v)
+    assert (msg["floor_base"] is not None) == finite
+
+
+def test_pointing_trial_keeps_missing_samples_as_null() -> None:
+    msg = ch.pointing_feedback_trial(0, 1, 2, False, np.array([2.0, 0.0]), np.arange(3) * 0.02,
+                                     np.array([[1.0, 0.1], [np.nan, np.nan], [1.2, 0.0]]))
+    assert msg["points_m"] == [[1.0, 0.1], None, [1.2, 0.0]]
+    assert msg["target_m"] == [2.0, 0.0]
+    json.dumps(msg, allow_nan=False)
+
+
+def test_laser_off_removes_the_dot() -> None:
+    stamp = "1970-01-01T00:00:00.000000005Z"
+    assert _decode(ch.dot(5, None)) == {"deletions": [{"timestamp": stamp, "id": "dot"}]}
+
+
+def test_a_ray_that_misses_is_drawn_three_metres_long() -> None:
+    msg = _decode(ch.ray(0, (0.0, 0.0, 1.6), (0.0, 2.0, 0.0), None))
+    end = msg["entities"][0]["lines"][0]["points"][1]  # type: ignore[index]
+    assert (end.get("x", 0.0), end["y"], end["z"]) == (0.0, 3.0, 1.6)
+
+
+def test_relloc_ellipse_spans_two_sigmas_each_side() -> None:
+    msg = _decode(ch.relloc_estimate(0, 1.0, 2.0, 0.0, 0.1, 0.25))
+    size = msg["entities"][0]["cylinders"][0]["size"]  # type: ignore[index]
+    assert (size["x"], size["y"]) == (0.4, 1.0)
+
+
+def test_a_path_of_one_point_is_removed() -> None:
+    assert "deletions" in _decode(ch.planned_path(0, np.array([[1.0, 2.0]])))  # type: ignore[operator]
+
+
+def test_planar_link_is_a_yaw_quaternion() -> None:
+    link = ch.Link.planar("odom", "robot", 1.0, 2.0, math.pi / 2)
+    x, y, z, w = link.rotation_xyzw
+    assert (x, y) == (0.0, 0.0)
+    assert math.isclose(z, math.sqrt(0.5)) and math.isclose(w, math.sqrt(0.5))
+
+
+def test_log_levels_map_to_foxglove_levels() -> None:
+    assert _decode(ch.log_message(0, "ERROR", "x"))["level"] == "ERROR"  # type: ignore[index]
+    assert _decode(ch.log_message(0, "weird", "x")).get("level", "UNKNOWN") == "UNKNOWN"  # type: ignore[attr-defined]
