@@ -1,0 +1,1 @@
+"""The experiments' report (thesis chapter 4): trials in, figures, tables and HTML out."""

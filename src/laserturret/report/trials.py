@@ -1,0 +1,218 @@
+"""Experiment trials, loaded from recordings or from the published feedback data.
+
+Two sources give the same :class:`PointingTrial`:
+
+* a recording's :data:`~laserturret.record.channels.POINTING_FEEDBACK_TRIAL` messages;
+* the published ICRA 2019 data file (``icra2019_feedback_experiment.npz``), recognised
+  by its arrays: each of its 65 rows is one target pointed at without and then with
+  feedback, 250 samples (5 s at 50 Hz) moving and 250 holding, floor points in the
+  human frame (m), NaN for a missing sample.
+
+:class:`RellocTrial` comes from :data:`~laserturret.record.channels.RELLOC_TRIAL`.
+Every problem with an input is a :class:`~laserturret.errors.RecordingError` naming the
+file and what is wrong.
+"""
+
+from __future__ import annotations
+
+import os
+import zipfile
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from laserturret.errors import RecordingError
+from laserturret.record import channels as ch
+from laserturret.record.format import MCAP_MAGIC
+from laserturret.record.reader import open_recording
+
+FloatArray = NDArray[np.float64]
+
+#: Sample rate of the pointing trials (Hz): the thesis' 50 Hz loop.
+TRIAL_RATE_HZ = 50.0
+
+#: The arrays of the published feedback data and the shape of each (-1: any length).
+NPZ_ARRAYS: dict[str, tuple[int, ...]] = {
+    "user_id": (-1,),
+    "target_human": (-1, 3),
+    "p_moving_no_fdb": (-1, 3, -1),
+    "p_pointing_no_fdb": (-1, 3, -1),
+    "p_moving_fdb": (-1, 3, -1),
+    "p_pointing_fdb": (-1, 3, -1),
+}
+
+_ZIP_MAGIC = b"PK\x03\x04"
+
+
+@dataclass(frozen=True)
+class PointingTrial:
+    """One pointing-feedback trial (thesis 4.1): target and pointed floor points (m, human
+    frame, x ahead, y left), ``points_m`` ``(N, 2)`` with NaN rows for missing samples at
+    times ``t_s`` (s after the beep)."""
+
+    participant: int
+    target_index: int
+    repetition: int
+    feedback: bool
+    target_m: FloatArray
+    t_s: FloatArray
+    points_m: FloatArray
+    source: str = field(default="", compare=False)
+
+
+@dataclass(frozen=True)
+class RellocTrial:
+    """One relloc-experiment trial (thesis 4.2): true and estimated user position (m)."""
+
+    participant: int
+    position_index: int
+    true_m: FloatArray
+    estimate_m: FloatArray | None
+    yaw_error_deg: float | None
+    residual_deg: float | None
+    accepted: bool
+    reason: str
+    source: str = field(default="", compare=False)
+
+
+@dataclass
+class Trials:
+    """Everything found in the inputs."""
+
+    pointing: list[PointingTrial] = field(default_factory=list)
+    relloc: list[RellocTrial] = field(default_factory=list)
+    sources: list[str] = field(default_factory=list)
+
+    def extend(self, other: Trials) -> None:
+        """Add another input's trials."""
+        self.pointing += other.pointing
+        self.relloc += other.relloc
+        self.sources += other.sources
+
+
+# --- the published npz ------------------------------------------------------------------
+
+
+def _check_npz(path: Path, arrays: Mapping[str, NDArray[Any]]) -> None:
+    missing = [k for k in NPZ_ARRAYS if k not in arrays]
+    if missing:
+        raise RecordingError(
+            f"{path}: not the feedback-experiment layout: missing arrays {', '.join(missing)}"
+        )
+    n = arrays["user_id"].shape[0]
+    for name, shape in NPZ_ARRAYS.items():
+        a = arrays[name]
+        want = tuple(n if i == 0 else s for i, s in enumerate(shape))
+        if a.ndim != len(want) or any(w not in (-1, g) for w, g in zip(want, a.shape, strict=True)):
+            shown = "x".join("N" if s == -1 else str(s) for s in shape)
+            raise RecordingError(f"{path}: array {name} has shape {a.shape}, expected ({shown}) "
+                                 f"with N = {n} trials")
+    for cond in ("no_fdb", "fdb"):
+        if arrays[f"p_moving_{cond}"].shape[2] != arrays[f"p_pointing_{cond}"].shape[2]:
+            raise RecordingError(f"{path}: p_moving_{cond} and p_pointing_{cond} differ in length")
+
+
+def load_feedback_npz(path: Path) -> Trials:
+    """The published feedback experiment as trials: each row gives a trial without and
+    one with feedback; ``target_index`` from the target's y (-1, 0, 1 m: 0, 1, 2)."""
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            arrays = {k: npz[k] for k in npz.files}
+    except (OSError, ValueError, zipfile.BadZipFile) as err:
+        raise RecordingError(f"{path}: cannot read as a numpy .npz file: {err}") from err
+    _check_npz(path, arrays)
+    users = arrays["user_id"].astype(np.int64)
+    targets = arrays["target_human"].astype(np.float64)[:, :2]
+    target_ys = sorted({round(float(y), 3) for y in targets[:, 1]})
+    seen: dict[tuple[int, int], int] = {}
+    out = Trials(sources=[str(path)])
+    for i, (user, target) in enumerate(zip(users, targets, strict=True)):
+        target_index = target_ys.index(round(float(target[1]), 3))
+        repetition = seen.get((int(user), target_index), 0)
+        seen[(int(user), target_index)] = repetition + 1
+        for feedback, cond in ((False, "no_fdb"), (True, "fdb")):
+            pts = np.concatenate(
+                [arrays[f"p_moving_{cond}"][i], arrays[f"p_pointing_{cond}"][i]], axis=1
+            ).astype(np.float64)[:2].T
+            out.pointing.append(PointingTrial(
+                participant=int(user), target_index=target_index, repetition=repetition,
+                feedback=feedback, target_m=target.copy(),
+                t_s=np.arange(len(pts)) / TRIAL_RATE_HZ, points_m=pts, source=str(path),
+            ))
+    return out
+
+
+# --- recordings ---------------------------------------------------------------------------
+
+
+def _xy(value: Any, path: Path, what: str) -> FloatArray:
+    a = np.asarray(value, dtype=np.float64)
+    if a.shape != (2,):
+        raise RecordingError(f"{path}: {what} must be [x, y], got {value!r}")
+    return a
+
+
+def _opt_float(value: Any) -> float | None:
+    return None if value is None else float(value)
+
+
+def _pointing_from(msg: Mapping[str, Any], path: Path) -> PointingTrial:
+    t = np.asarray(msg["t_s"], dtype=np.float64)
+    pts = np.array([[np.nan, np.nan] if p is None else p for p in msg["points_m"]],
+                   dtype=np.float64).reshape(-1, 2)
+    if len(pts) != len(t):
+        raise RecordingError(f"{path}: pointing trial with {len(t)} times and {len(pts)} points")
+    return PointingTrial(int(msg["participant"]), int(msg["target_index"]),
+                         int(msg["repetition"]), bool(msg["feedback"]),
+                         _xy(msg["target_m"], path, "target_m"), t, pts, str(path))
+
+
+def _relloc_from(msg: Mapping[str, Any], path: Path) -> RellocTrial:
+    est = msg["estimate_m"]
+    return RellocTrial(int(msg["participant"]), int(msg["position_index"]),
+                       _xy(msg["true_m"], path, "true_m"),
+                       None if est is None else _xy(est, path, "estimate_m"),
+                       _opt_float(msg["yaw_error_deg"]), _opt_float(msg["residual_deg"]),
+                       bool(msg["accepted"]), str(msg["reason"]), str(path))
+
+
+def load_recording(path: Path, allow_truncated: bool = False) -> Trials:
+    """The experiment trials of one recording (possibly none)."""
+    out = Trials(sources=[str(path)])
+    with open_recording(path, allow_truncated=allow_truncated) as rec:
+        for m in rec.messages([ch.POINTING_FEEDBACK_TRIAL, ch.RELLOC_TRIAL]):
+            try:
+                if m.topic == ch.POINTING_FEEDBACK_TRIAL:
+                    out.pointing.append(_pointing_from(m.message, path))
+                else:
+                    out.relloc.append(_relloc_from(m.message, path))
+            except (KeyError, TypeError, ValueError) as err:
+                raise RecordingError(f"{path}: malformed {m.topic} message: {err!r}") from err
+    return out
+
+
+def load_inputs(paths: Iterable[str | os.PathLike[str]],
+                allow_truncated: bool = False) -> Trials:
+    """Trials from recordings and published data files, told apart by their first bytes.
+
+    Raises:
+        RecordingError: a file that is neither, or is broken; the message names it.
+    """
+    out = Trials()
+    for p in map(Path, paths):
+        try:
+            with open(p, "rb") as f:
+                head = f.read(len(MCAP_MAGIC))
+        except OSError as err:
+            raise RecordingError(f"{p}: cannot open: {err.strerror or err}") from err
+        if head.startswith(_ZIP_MAGIC):
+            out.extend(load_feedback_npz(p))
+        elif head == MCAP_MAGIC:
+            out.extend(load_recording(p, allow_truncated))
+        else:
+            raise RecordingError(f"{p}: neither an MCAP recording nor a numpy .npz data file")
+    return out

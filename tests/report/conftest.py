@@ -1,0 +1,58 @@
+"""Fixtures for the report tests: recordings of experiment trials."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+
+from laserturret.record import McapRecorder
+from laserturret.record import channels as ch
+
+#: The published feedback data; users will not have it, so tests using it skip.
+PUBLISHED_FEEDBACK = Path(__file__).resolve().parents[3] / "shared" / "data" / \
+    "icra2019_feedback_experiment.npz"
+if not PUBLISHED_FEEDBACK.exists():
+    PUBLISHED_FEEDBACK = Path("/work/shared/data/icra2019_feedback_experiment.npz")
+
+
+def write_trials_recording(path: Path, participant: int = 1) -> Path:
+    """A recording with 2 pointing trials (one per condition) and 2 relloc trials."""
+    rec = McapRecorder(path, {"config": "{}"})
+    t = np.arange(500) / 50.0
+    target = np.array([2.0, 0.0])
+    for k, (fb, offset) in enumerate(((False, 0.5), (True, 0.05))):
+        pts = np.column_stack([np.full_like(t, 2.0), offset + 0.5 * np.exp(-t)])
+        pts[10] = np.nan
+        rec.log(ch.POINTING_FEEDBACK_TRIAL,
+                ch.pointing_feedback_trial(participant, 1, 0, fb, target, t, pts), 1000 + k)
+    rec.log(ch.RELLOC_TRIAL, ch.relloc_trial(participant, 0, (1.0, 1.0), (1.3, 1.4), 5.0, 1.0,
+                                             True, "accepted"), 2000)
+    rec.log(ch.RELLOC_TRIAL, ch.relloc_trial(participant, 1, (2.0, 0.0), (2.1, 0.0), -3.0, 2.0,
+                                             True, "accepted"), 2001)
+    rec.close()
+    return path
+
+
+def render_once() -> None:
+    """Draw a figure with every kind of text the report uses: matplotlib keeps the font
+    files it opened for the life of the process (a font cache), which the leak check
+    would otherwise count against the first test that draws."""
+    from laserturret.report.figures import png_bytes
+
+    fig = Figure(layout="constrained")
+    ax = fig.subplots()
+    sc = ax.scatter([0, 1], [0, 1], c=[0, 1], label="x")
+    fig.colorbar(sc, ax=ax, label="error (m)")
+    ax.set_title("t")
+    ax.legend()
+    fig.suptitle("s")
+    png_bytes(fig)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def matplotlib_fonts() -> None:
+    """See :func:`render_once`."""
+    render_once()
