@@ -1,16 +1,26 @@
-"""``laserturret turret aim`` and ``turret precision``: output, exit codes, the PNG map."""
+"""``laserturret turret aim`` and ``turret precision``: output, exit codes, the floor map."""
 
 from __future__ import annotations
 
 import json
 import struct
-import zlib
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from laserturret.cli import COMMAND_MODULES, main
+from laserturret.cli.turret import MAP_CELLS, _floor_map
+from laserturret.config import load_settings
+from laserturret.geometry.turret import Turret
+
+from ..report.conftest import render_once
+
+
+@pytest.fixture(scope="module", autouse=True)
+def matplotlib_fonts() -> None:
+    """Open matplotlib's fonts before the leak check's snapshot (see ``render_once``)."""
+    render_once()
 
 
 def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
@@ -124,26 +134,16 @@ def test_precision_mx64_is_finer(capsys: pytest.CaptureFixture[str]) -> None:
         assert m["max_step_m"] < a["max_step_m"] / 3
 
 
-def _read_png(path: Path) -> np.ndarray:
-    data = path.read_bytes()
-    assert data[:8] == b"\x89PNG\r\n\x1a\n"
-    pos, idat, size = 8, b"", (0, 0)
-    while pos < len(data):
-        (length,) = struct.unpack(">I", data[pos:pos + 4])
-        kind = data[pos + 4:pos + 8]
-        body = data[pos + 8:pos + 8 + length]
-        (crc,) = struct.unpack(">I", data[pos + 8 + length:pos + 12 + length])
-        assert crc == zlib.crc32(kind + body) & 0xFFFFFFFF
-        if kind == b"IHDR":
-            w, h, depth, colour = struct.unpack(">IIBB", body[:10])
-            assert (depth, colour) == (8, 2)
-            size = (h, w)
-        elif kind == b"IDAT":
-            idat += body
-        pos += 12 + length
-    raw = np.frombuffer(zlib.decompress(idat), dtype=np.uint8).reshape(size[0], -1)
-    assert np.all(raw[:, 0] == 0)  # filter type 0 on every row
-    return raw[:, 1:].reshape(size[0], size[1], 3)
+def test_floor_map_values() -> None:
+    turret = Turret.from_config(load_settings(None).turret)
+    grid = _floor_map(turret, "mx64", 2.0)
+    n = MAP_CELLS
+    assert grid.shape == (n, n)
+    centre = n // 2
+    assert np.isnan(grid[centre, centre])  # right under the turret: unreachable
+    assert np.isnan(grid[n - 1, centre])  # straight behind: beyond the pan limits
+    assert np.isfinite(grid[n // 4, centre])  # 1 m ahead: a value
+    assert grid[n // 8, centre] > grid[centre - n // 8, centre]  # farther ahead is coarser
 
 
 def test_precision_writes_png_map(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -152,16 +152,11 @@ def test_precision_writes_png_map(tmp_path: Path, capsys: pytest.CaptureFixture[
     assert code == 0
     meta = json.loads(out)["map"]
     assert meta["radius_m"] == 2.0 and meta["out"] == str(png)
-    img = _read_png(png)
-    n = meta["pixels"]
-    assert img.shape[0] == n and img.shape[1] > n
-    grey = np.all(img[:, :n] == 128, axis=2)
-    centre = n // 2
-    assert grey[centre, centre]  # right under the turret: unreachable
-    assert grey[n - 1, centre]  # straight behind: beyond the pan limits
-    assert not grey[n // 4, centre]  # 1 m ahead: a value
-    # Farther ahead is coarser: the colour moves along the ramp (green channel rises).
-    assert int(img[n // 8, centre, 1]) > int(img[centre - n // 8, centre, 1])
+    assert meta["scale_mm"] == [0.1, 300.0] and meta["cells"] == MAP_CELLS
+    data = png.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and data[12:16] == b"IHDR"
+    width, height = struct.unpack(">II", data[16:24])
+    assert width > 600 and height > 500  # a figure with axes and a colour bar, not bare cells
 
 
 def test_precision_bad_radius_is_usage_error(capsys: pytest.CaptureFixture[str]) -> None:

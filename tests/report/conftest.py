@@ -6,7 +6,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from matplotlib.figure import Figure
 
 from laserturret.record import McapRecorder
 from laserturret.record import channels as ch
@@ -37,19 +36,23 @@ def write_trials_recording(path: Path, participant: int = 1) -> Path:
 
 
 def render_once() -> None:
-    """Draw a figure with every kind of text the report uses: matplotlib keeps the font
-    files it opened for the life of the process (a font cache), which the leak check
-    would otherwise count against the first test that draws."""
-    from laserturret.report.figures import png_bytes
+    """Draw every figure the code makes, once: matplotlib keeps the font files it opened
+    (regular, bold, the mathtext and fallback fonts) for the life of the process, which
+    the leak check would otherwise count against the first test that draws."""
+    from laserturret.report import figures
+    from laserturret.report.precision_map import precision_figure
+    from laserturret.report.trials import PointingTrial, RellocTrial
 
-    fig = Figure(layout="constrained")
-    ax = fig.subplots()
-    sc = ax.scatter([0, 1], [0, 1], c=[0, 1], label="x")
-    fig.colorbar(sc, ax=ax, label="error (m)")
-    ax.set_title("t")
-    ax.legend()
-    fig.suptitle("s")
-    png_bytes(fig)
+    grid = np.full((5, 5), 10.0)
+    grid[4, 2] = np.nan
+    pointing = [PointingTrial(1, 0, 0, fb, np.array([2.0, 0.0]), np.arange(4) * 0.02,
+                              np.ones((4, 2))) for fb in (False, True)]
+    relloc = [RellocTrial(1, 0, np.zeros(2), np.ones(2), 1.0, 1.0, True, "accepted")]
+    for fig in (precision_figure(grid, 1.0, 0.8, "mx64", "offset"),
+                figures.pointed_positions(pointing), figures.distance_per_trial(pointing),
+                figures.mean_distance(pointing), figures.relloc_positions(relloc),
+                figures.relloc_residuals(relloc)):
+        figures.png_bytes(fig)
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -19,28 +19,23 @@ import argparse
 import json
 import math
 import sys
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from laserturret.cli import EXIT_NO_ANSWER, EXIT_OK, EXIT_USAGE
-from laserturret.cli.png import colour_scale, write_png
 from laserturret.config import load_settings
 from laserturret.geometry.planes import FLOOR, Plane
 from laserturret.geometry.turret import SERVOS, ServoName, Turret, TurretUnreachableError
+from laserturret.report.figures import png_bytes
+from laserturret.report.precision_map import SCALE_MM, precision_figure
 
 #: The distances (m, straight ahead on the floor) of the precision summary.
 SUMMARY_DISTANCES_M = (1.0, 2.0, 3.0, 4.0)
 
-#: Floor map size in pixels per side: 1 cm per pixel at the default 4 m radius.
-MAP_PIXELS = 801
-
-#: Width (pixels) of the colour bar at the map's right edge.
-COLOUR_BAR_PX = 16
-
-#: Colour scale of the map (metres of dot displacement per step), logarithmic:
-#: 0.1 mm (MX-64 next to the turret) to 30 cm (AX-12 at 4 m is 23 cm).
-MAP_SCALE_M = (1e-4, 0.3)
+#: Floor map cells per side: 1 cm per cell at the default 4 m radius.
+MAP_CELLS = 801
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -171,18 +166,19 @@ def _precision(args: argparse.Namespace) -> int:
         "floor": rows,
     }
     if args.out:
-        rgb = _floor_map(turret, servo, args.radius)
+        step_mm = _floor_map(turret, servo, args.radius) * 1000.0
+        fig = precision_figure(step_mm, args.radius, turret.max_range_m, servo, turret.model)
         try:
-            write_png(args.out, rgb)
+            Path(args.out).write_bytes(png_bytes(fig))
         except OSError as err:
             print(f"laserturret: cannot write {args.out}: {err.strerror}", file=sys.stderr)
             return EXIT_USAGE
         summary["map"] = {
             "out": args.out,
             "radius_m": args.radius,
-            "pixels": MAP_PIXELS,
-            "scale_m": list(MAP_SCALE_M),
-            "scale": "log; colour bar at the right edge, low at the bottom; grey: unreachable",
+            "cells": MAP_CELLS,
+            "scale_mm": list(SCALE_MM),
+            "scale": "log, mm of dot displacement per servo step; grey: unreachable",
             "orientation": "up = +x (forward), left = +y, turret at the centre",
         }
     print(json.dumps(summary))
@@ -190,15 +186,10 @@ def _precision(args: argparse.Namespace) -> int:
 
 
 def _floor_map(turret: Turret, servo: ServoName, radius_m: float) -> np.ndarray[Any, Any]:
-    """RGB map: the larger per-step displacement at each floor cell, plus a colour bar."""
-    c = np.linspace(radius_m, -radius_m, MAP_PIXELS)  # top row = +x, left column = +y
+    """The larger per-step displacement (m) at each floor cell, NaN where unreachable;
+    row 0 at x = +radius (ahead), column 0 at y = +radius (left)."""
+    c = np.linspace(radius_m, -radius_m, MAP_CELLS)
     gx, gy = np.meshgrid(c, c, indexing="ij")
     pts = np.column_stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)])
     pan_m, tilt_m = turret.step_displacement_batch(pts, servo, FLOOR)
-    worst = np.fmax(pan_m, tilt_m).reshape(MAP_PIXELS, MAP_PIXELS)
-    lo, hi = MAP_SCALE_M
-    image = colour_scale(worst, lo, hi)
-    ramp = np.geomspace(hi, lo, MAP_PIXELS)[:, None] * np.ones((1, COLOUR_BAR_PX))
-    bar = colour_scale(ramp, lo, hi)
-    gap = np.full((MAP_PIXELS, 4, 3), 255, dtype=np.uint8)
-    return np.concatenate([image, gap, bar], axis=1)
+    return np.fmax(pan_m, tilt_m).reshape(MAP_CELLS, MAP_CELLS)

@@ -1,0 +1,47 @@
+"""The precision floor map: axes in metres, a labelled colour bar, labelled features."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from laserturret.config import load_settings
+from laserturret.geometry.planes import FLOOR
+from laserturret.geometry.turret import Turret
+from laserturret.report.figures import png_bytes
+from laserturret.report.precision_map import precision_figure
+
+
+def _grid(radius_m: float, n: int = 101) -> np.ndarray:
+    turret = Turret.from_config(load_settings(None).turret)
+    c = np.linspace(radius_m, -radius_m, n)
+    gx, gy = np.meshgrid(c, c, indexing="ij")
+    pts = np.column_stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)])
+    pan, tilt = turret.step_displacement_batch(pts, "mx64", FLOOR)
+    return np.fmax(pan, tilt).reshape(n, n) * 1000.0
+
+
+def _texts(fig: object) -> list[str]:
+    return [t.get_text() for t in fig.findobj(lambda a: hasattr(a, "get_text"))]  # type: ignore[attr-defined]
+
+
+def test_map_is_labelled() -> None:
+    fig = precision_figure(_grid(4.0), 4.0, 7.0, "mx64", "offset")
+    ax, bar = fig.axes
+    assert ax.get_xlabel() == "y, left of the turret (m)"
+    assert ax.get_ylabel() == "x, ahead of the turret (m)"
+    assert "mm" in bar.get_ylabel()
+    assert ax.get_xlim() == (4.0, -4.0)  # left (+y) on the left
+    texts = _texts(fig)
+    assert "turret" in texts
+    assert "unreachable\n(pan limits)" in texts
+    assert "range limit 7 m (beyond this map)" in texts
+    assert png_bytes(fig).startswith(b"\x89PNG")
+
+
+def test_wedge_label_sits_behind_the_turret_and_range_is_marked_inside() -> None:
+    fig = precision_figure(_grid(8.0), 8.0, 7.0, "mx64", "offset")
+    ax = fig.axes[0]
+    label = next(t for t in ax.texts if t.get_text().startswith("unreachable"))
+    y, x = label.xy
+    assert x < -2.0 and abs(y) < 0.5  # on the x axis, behind
+    assert "range limit 7 m" in _texts(fig)
