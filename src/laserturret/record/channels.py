@@ -245,14 +245,23 @@ def _stamp(stamp_ns: int) -> Timestamp:
     return Timestamp(sec=sec, nsec=nsec)
 
 
+def _floats(v: ArrayLike) -> list[float]:
+    """The values of a small vector as Python floats (fast path: this runs every tick)."""
+    if isinstance(v, np.ndarray):
+        return [float(c) for c in v.ravel().tolist()]
+    if isinstance(v, (list, tuple)):
+        return [float(c) for c in v]
+    return [float(c) for c in np.asarray(v, dtype=np.float64).ravel()]
+
+
 def _finite_list(v: ArrayLike | None, n: int | None = None) -> list[float] | None:
     """A plain list of floats, or None when absent, of the wrong length or not finite."""
     if v is None:
         return None
-    a = np.asarray(v, dtype=np.float64).ravel()
-    if (n is not None and a.size != n) or not np.isfinite(a).all():
+    a = _floats(v)
+    if (n is not None and len(a) != n) or not all(math.isfinite(c) for c in a):
         return None
-    return [float(c) for c in a]
+    return a
 
 
 def _num(x: float | None) -> float | None:
@@ -260,8 +269,8 @@ def _num(x: float | None) -> float | None:
 
 
 def _xyz(v: ArrayLike) -> tuple[float, float, float]:
-    a = np.asarray(v, dtype=np.float64).ravel()
-    return float(a[0]), float(a[1]), float(a[2]) if a.size > 2 else 0.0
+    a = _floats(v)
+    return a[0], a[1], a[2] if len(a) > 2 else 0.0
 
 
 def _point(v: ArrayLike) -> Point3:
