@@ -5,7 +5,7 @@ Run: ``.venv/bin/python scripts/bench_record.py [--seconds S]``. Prints one JSON
 * ``record_stall_p99_us``: p99 over ticks of the time one tick spends recording (building
   its messages with :mod:`laserturret.record.channels` and the ``log`` calls), with the
   :class:`~laserturret.record.McapRecorder` writer thread running beside it; also
-  ``record_log_p99_us`` (the ``log`` calls alone) and ``tick_work_p99_us_without`` /
+  ``record_stall_p50_us``, ``record_log_p99_us`` (the ``log`` calls alone) and ``tick_work_p99_us_without`` /
   ``_with`` (a fixed synthetic tick workload timed without and with recording: how much
   the writer thread slows the rest of the tick through the GIL);
 * ``mb_per_min``: file size per minute of the synthetic go-to-goal run (``run_*``);
@@ -143,6 +143,7 @@ def main(argv: list[str] | None = None) -> None:
         "messages_per_s": round(throughput),
         "record_stall_p99_us": _p99_us(with_rec["record"]),
         "mb_per_min": round(size_mb / args.seconds * 60.0, 3),
+        "record_stall_p50_us": round(float(np.median(with_rec["record"])) / 1000.0, 1),
         "record_log_p99_us": _p99_us(with_rec["log"]),
         "tick_work_p99_us_without": _p99_us(without["work"]),
         "tick_work_p99_us_with": _p99_us(with_rec["work"]),

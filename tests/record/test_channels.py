@@ -90,3 +90,11 @@ def test_planar_link_is_a_yaw_quaternion() -> None:
 def test_log_levels_map_to_foxglove_levels() -> None:
     assert _decode(ch.log_message(0, "ERROR", "x"))["level"] == "ERROR"  # type: ignore[index]
     assert _decode(ch.log_message(0, "weird", "x")).get("level", "UNKNOWN") == "UNKNOWN"  # type: ignore[attr-defined]
+
+
+def test_docs_list_every_topic() -> None:
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "recording.md").read_text()
+    for topic in ch.CHANNELS:
+        assert f"| `{topic}` |" in doc, topic

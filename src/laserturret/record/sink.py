@@ -2,8 +2,10 @@
 
 :class:`RecordSink` is the role's interface. Its implementations (an MCAP file, the
 Foxglove live server, a fan-out of several) share :class:`ThreadedSink`: ``log`` only
-puts the message on a bounded queue; one worker thread per sink encodes it and hands it
-to the foxglove-sdk. A full queue drops the message and counts it; a sink that failed
+appends the message to a bounded deque (an atomic append: no lock, no wake-up of
+another thread while the tick runs); one worker thread per sink wakes every
+:data:`WORKER_WAKE_S`, takes what is pending, encodes it and hands it to the
+foxglove-sdk. A full queue drops the message and counts it; a sink that failed
 (disk full, path unwritable, port taken) counts the messages it no longer takes. No
 call raises into the caller.
 """
@@ -11,9 +13,9 @@ call raises into the caller.
 from __future__ import annotations
 
 import json
-import queue
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from enum import StrEnum
@@ -26,12 +28,14 @@ from laserturret.record.channels import CHANNELS, ChannelSpec
 
 _LOG = get_logger("record")
 
-#: Messages a sink's queue holds: 4 s of a go-to-goal run (about 300 messages/s), so a
+#: Messages a sink holds pending: 5 s of a go-to-goal run (about 500 messages/s), so a
 #: writer stalled by a slow SD card for a moment loses nothing.
-DEFAULT_QUEUE_MESSAGES = 1200
+DEFAULT_QUEUE_MESSAGES = 2500
 
-#: The worker wakes at least this often to run its periodic work (the MCAP flush).
-WORKER_WAKE_S = 0.1
+#: The worker takes the pending messages this often (s): one 50 Hz tick, so the live
+#: view lags by at most a frame. Polling, rather than a queue that wakes the worker on
+#: every put, keeps the worker from contending for the GIL during the tick's calls.
+WORKER_WAKE_S = 0.02
 
 #: How long ``close`` waits for the worker to drain the queue and finish.
 CLOSE_TIMEOUT_S = 10.0
@@ -66,7 +70,7 @@ class RecordSink(Protocol):
     """Where recorded messages go.
 
     ``log(topic, message, stamp_ns)`` is called from the 50 Hz tick: it never blocks
-    (a queue put) and never raises. ``topic`` is one of
+    (a deque append) and never raises. ``topic`` is one of
     :data:`laserturret.record.channels.CHANNELS`, ``message`` what that topic's builder
     returns, ``stamp_ns`` the daemon's ``time.monotonic_ns()`` stamp, written as the
     message's log time. ``close()`` blocks until what was queued is written (at most
@@ -87,7 +91,6 @@ class RecordSink(Protocol):
 
 
 _Item = tuple[str, object, int]
-_STOP = ("", None, 0)
 
 
 class ThreadedSink:
@@ -105,7 +108,9 @@ class ThreadedSink:
         self.name = name
         self.context = foxglove.Context()
         self._clock = clock
-        self._queue: queue.Queue[_Item] = queue.Queue(maxsize=queue_messages)
+        self._pending: deque[_Item] = deque()
+        self._max_pending = queue_messages
+        self._stop = threading.Event()
         self._status = SinkStatus.RUNNING
         self._error: str | None = None
         self._written = 0
@@ -123,28 +128,26 @@ class ThreadedSink:
 
     def log(self, topic: str, message: object, stamp_ns: int) -> None:
         """Queue one message for the worker; see :class:`RecordSink`."""
-        if self._status is not SinkStatus.RUNNING:
+        if self._status is not SinkStatus.RUNNING or len(self._pending) >= self._max_pending:
             self._dropped += 1
             return
-        try:
-            self._queue.put_nowait((topic, message, stamp_ns))
-        except queue.Full:
-            self._dropped += 1
+        self._pending.append((topic, message, stamp_ns))
 
     def close(self) -> None:
-        """Drain the queue, release the output, stop the worker; idempotent."""
+        """Write what is pending, release the output, stop the worker; idempotent.
+
+        Call it after the last ``log``: a message logged while it runs may be lost.
+        """
         with self._close_lock:
             thread, self._thread = self._thread, None
             if self._status is SinkStatus.RUNNING:
                 self._status = SinkStatus.CLOSED
             if thread is None:
                 return
-            # The worker takes items until it sees this one; the put may wait for room.
-            try:
-                self._queue.put(_STOP, timeout=CLOSE_TIMEOUT_S)
-            except queue.Full:
-                self._fail("the writer did not drain its queue in time at close")
+            self._stop.set()
             thread.join(CLOSE_TIMEOUT_S)
+            if thread.is_alive():
+                self._fail(f"the writer did not finish within {CLOSE_TIMEOUT_S:g} s at close")
 
     def stats(self) -> SinkStats:
         """Counters and status."""
@@ -197,27 +200,25 @@ class ThreadedSink:
                            metadata={"description": spec.description})
 
     def _run(self) -> None:
-        last_periodic = self._clock()
         try:
             while True:
-                try:
-                    item = self._queue.get(timeout=WORKER_WAKE_S)
-                except queue.Empty:
-                    item = None
-                if item is _STOP:
-                    break
-                if item is not None:
+                stopping = self._stop.wait(WORKER_WAKE_S)
+                while self._pending:
+                    item = self._pending.popleft()
                     if self._status is SinkStatus.FAILED:
                         self._skipped += 1
                     else:
                         self._write(*item)
-                now = self._clock()
-                if now - last_periodic >= WORKER_WAKE_S and self._status is not SinkStatus.FAILED:
-                    last_periodic = now
+                        broken = self._io_failed()
+                        if broken is not None:
+                            self._fail(broken)
+                if stopping:
+                    break
+                if self._status is not SinkStatus.FAILED:
                     self._periodic()
-                broken = self._io_failed()
-                if broken is not None:
-                    self._fail(broken)
+                    broken = self._io_failed()
+                    if broken is not None:
+                        self._fail(broken)
         except Exception as err:  # a recorder bug must not stop the robot
             self._fail(f"writer thread crashed: {err!r}")
         finally:
