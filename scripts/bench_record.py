@@ -5,9 +5,10 @@ Run: ``.venv/bin/python scripts/bench_record.py [--seconds S]``. Prints one JSON
 * ``record_stall_p99_us``: p99 over ticks of the time one tick spends recording (building
   its messages with :mod:`laserturret.record.channels` and the ``log`` calls), with the
   :class:`~laserturret.record.McapRecorder` writer thread running beside it; also
-  ``record_stall_p50_us``, ``record_log_p99_us`` (the ``log`` calls alone) and ``tick_work_p99_us_without`` /
-  ``_with`` (a fixed synthetic tick workload timed without and with recording: how much
-  the writer thread slows the rest of the tick through the GIL);
+  ``record_stall_p50_us``, ``record_log_p99_us`` (the ``log`` calls alone) and
+  ``tick_work_p99_us_without`` / ``_with`` (a fixed synthetic tick workload timed
+  without and with recording: how much the writer thread slows the rest of the tick
+  through the GIL);
 * ``mb_per_min``: file size per minute of the synthetic go-to-goal run (``run_*``);
 * ``messages_per_s``: writer throughput, messages written per second of wall time when
   fed as fast as the queue takes them (the recording's ceiling, not the run's rate);
