@@ -77,3 +77,18 @@ def test_fan_out_reports_a_failed_sink() -> None:
     stats = both.stats()
     assert stats.status is SinkStatus.FAILED and stats.error == "disk full"
     assert (stats.written, stats.dropped) == (1, 1)
+
+
+def test_a_crash_in_the_writer_fails_the_sink() -> None:
+    sink = _Unstarted()
+
+    def broken(topic: str, message: object, stamp_ns: int) -> None:
+        raise RuntimeError("bug")
+
+    sink._write = broken  # type: ignore[method-assign]
+    sink.start()
+    sink.log(ch.IMU, ch.imu((0, 0, 0, 1)), 0)
+    sink.close()
+    stats = sink.stats()
+    assert stats.status is SinkStatus.FAILED
+    assert stats.error is not None and "writer thread crashed" in stats.error

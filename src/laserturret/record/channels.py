@@ -70,6 +70,7 @@ RELLOC_ESTIMATE = "/scene/relloc_estimate"
 PLANNED_PATH = "/scene/planned_path"
 LOG = "/log"
 IMU = "/imu"
+IMU_BUTTON = "/imu/button"
 POINTING = "/pointing"
 LASER_TARGET = "/turret/target"
 JOINT_COMMAND = "/turret/joint_command"
@@ -118,7 +119,10 @@ def _schema(title: str, props: Mapping[str, Any], required: Sequence[str] = ()) 
 
 
 _JSON_SCHEMAS: dict[str, dict[str, Any]] = {
-    IMU: _schema("Imu", {"q_xyzw": {"type": "array", "items": {"type": "number"}}}),
+    IMU: _schema("Imu", {"q_xyzw": {"type": "array", "items": {"type": "number"}},
+                         "seq": {"type": ["integer", "null"]},
+                         "link": {"type": ["integer", "null"]}}),
+    IMU_BUTTON: _schema("ImuButton", {"pressed": {"type": "boolean"}}),
     POINTING: _schema(
         "Pointing",
         {"origin_human": _VEC3, "direction_human": _VEC3, "floor_human": _VEC3,
@@ -185,7 +189,8 @@ _JSON_SCHEMAS: dict[str, dict[str, Any]] = {
 }
 
 _DESCRIPTIONS: dict[str, str] = {
-    IMU: "bracelet orientation, sensor to IMU world, (x, y, z, w)",
+    IMU: "bracelet orientation, sensor to IMU world, (x, y, z, w); sample and link numbers",
+    IMU_BUTTON: "the bracelet's button pressed or released",
     POINTING: "pointing ray in human, its floor point in human and base_frame (m)",
     LASER_TARGET: "where the dot should be, in base_frame (m); laser on or off and why",
     JOINT_COMMAND: "pan and tilt sent to the servos (rad), after soft-limit clamping",
@@ -434,9 +439,17 @@ def log_message(stamp_ns: int, level: str, text: str, name: str = "laserturret")
 # --- JSON builders --------------------------------------------------------------------
 
 
-def imu(q_xyzw: ArrayLike) -> JsonMessage:
-    """Topic :data:`IMU`: a fused orientation, sensor to IMU world, scalar last."""
-    return {"q_xyzw": _finite_list(q_xyzw, 4) or []}
+def imu(q_xyzw: ArrayLike, seq: int | None = None, link: int | None = None) -> JsonMessage:
+    """Topic :data:`IMU`: a fused orientation, sensor to IMU world, scalar last, with the
+    sample's ``seq`` and ``link`` numbers (``devices.imu.OrientationSample``)."""
+    return {"q_xyzw": _finite_list(q_xyzw, 4) or [],
+            "seq": None if seq is None else int(seq),
+            "link": None if link is None else int(link)}
+
+
+def imu_button(pressed: bool) -> JsonMessage:
+    """Topic :data:`IMU_BUTTON`: the bracelet's button (``devices.imu.ButtonEvent``)."""
+    return {"pressed": bool(pressed)}
 
 
 def pointing(origin_human: ArrayLike | None, direction_human: ArrayLike | None,
