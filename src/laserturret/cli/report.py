@@ -16,8 +16,6 @@ import sys
 
 from laserturret.cli import EXIT_OK, EXIT_USAGE
 from laserturret.errors import RecordingError
-from laserturret.report.build import build_report
-from laserturret.report.trials import load_inputs
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -33,6 +31,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def _report(args: argparse.Namespace) -> int:
+    # Here, not at the top: matplotlib and the MCAP stack would add 0.7 s to the start
+    # of every laserturret command.
+    from laserturret.report.build import build_report  # noqa: PLC0415
+    from laserturret.report.trials import load_inputs  # noqa: PLC0415
+
     try:
         trials = load_inputs(args.files, allow_truncated=args.allow_truncated)
     except RecordingError as err:

@@ -28,8 +28,6 @@ from laserturret.cli import EXIT_NO_ANSWER, EXIT_OK, EXIT_USAGE
 from laserturret.config import load_settings
 from laserturret.geometry.planes import FLOOR, Plane
 from laserturret.geometry.turret import SERVOS, ServoName, Turret, TurretUnreachableError
-from laserturret.report.figures import png_bytes
-from laserturret.report.precision_map import SCALE_MM, precision_figure
 
 #: The distances (m, straight ahead on the floor) of the precision summary.
 SUMMARY_DISTANCES_M = (1.0, 2.0, 3.0, 4.0)
@@ -166,6 +164,10 @@ def _precision(args: argparse.Namespace) -> int:
         "floor": rows,
     }
     if args.out:
+        # Imported here: matplotlib would slow the start of every command.
+        from laserturret.report.figures import png_bytes  # noqa: PLC0415
+        from laserturret.report.precision_map import SCALE_MM, precision_figure  # noqa: PLC0415
+
         step_mm = _floor_map(turret, servo, args.radius) * 1000.0
         fig = precision_figure(step_mm, args.radius, turret.max_range_m, servo, turret.model)
         try:

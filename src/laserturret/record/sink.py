@@ -222,6 +222,8 @@ class ThreadedSink:
         except Exception as err:  # a recorder bug must not stop the robot
             self._fail(f"writer thread crashed: {err!r}")
         finally:
+            for channel in self._channels.values():
+                channel.close()  # unadvertised from the live view's clients
             self._release()
 
     def _write(self, topic: str, message: object, stamp_ns: int) -> None:
