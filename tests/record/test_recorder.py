@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import datetime as dt
 import errno
 import json
 import math
@@ -16,6 +17,7 @@ from laserturret.geometry.frames import Pose4
 from laserturret.record import McapRecorder, SinkStatus, open_recording
 from laserturret.record import channels as ch
 from laserturret.record.format import FORMAT_VERSION
+from laserturret.record.recorder import run_file_name
 from laserturret.relloc.solver import RellocReason, RellocResult
 
 STAMP_NS = 1_000_000_000
@@ -227,3 +229,10 @@ def test_a_killed_recorder_loses_only_the_unflushed_tail(tmp_path: Path) -> None
         pans = [m.message["pan_rad"] for m in recording.messages(ch.JOINT_COMMAND)]
     assert 50 < len(pans) < 300
     assert pans == pytest.approx([0.01 * k for k in range(len(pans))])
+
+
+def test_run_file_name_is_one_file_per_run_in_utc() -> None:
+    started = dt.datetime(2026, 3, 4, 5, 6, 7, tzinfo=dt.timezone(dt.timedelta(hours=2)))
+    assert run_file_name("/data", "go-to-goal", started) == Path(
+        "/data/go-to-goal-20260304-030607.mcap")
+    assert run_file_name("/data", "a/b c", started).name == "a_b_c-20260304-030607.mcap"

@@ -7,7 +7,7 @@ tick, and closes it at shutdown. :func:`open_recording` reads a file back.
 
 from laserturret.record.live import LiveServer
 from laserturret.record.reader import RecordedMessage, Recording, open_recording
-from laserturret.record.recorder import McapRecorder
+from laserturret.record.recorder import McapRecorder, run_file_name
 from laserturret.record.sink import FanOut, RecordSink, SinkStats, SinkStatus
 
 __all__ = [
@@ -20,4 +20,5 @@ __all__ = [
     "SinkStats",
     "SinkStatus",
     "open_recording",
+    "run_file_name",
 ]

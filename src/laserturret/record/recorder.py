@@ -39,6 +39,15 @@ FLUSH_INTERVAL_S = 1.0
 Opener = Callable[[Path], BinaryIO]
 
 
+def run_file_name(directory: str | os.PathLike[str], run: str,
+                  started: dt.datetime | None = None) -> Path:
+    """Where a run's recording goes when the config names a directory: one file per run,
+    ``DIR/RUN-YYYYmmdd-HHMMSS.mcap`` (UTC; ``started`` defaults to now)."""
+    when = (started or dt.datetime.now(dt.UTC)).astimezone(dt.UTC)
+    safe = "".join(c if c.isalnum() or c in "-_" else "_" for c in run) or "run"
+    return Path(directory) / f"{safe}-{when:%Y%m%d-%H%M%S}.mcap"
+
+
 def _create_exclusive(path: Path) -> BinaryIO:
     return open(path, "xb")  # closed by the recorder
 
