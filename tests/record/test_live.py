@@ -51,9 +51,10 @@ async def test_a_client_sees_every_channel_and_gets_data() -> None:
                         return frame
             waiter = asyncio.ensure_future(data())
             try:
-                while not waiter.done():
-                    live.log(ch.STATE, ch.state("demo", "idle", "running"), 5)
-                    await asyncio.wait({waiter}, timeout=0.05)
+                async with asyncio.timeout(20.0):
+                    while not waiter.done():
+                        live.log(ch.STATE, ch.state("demo", "idle", "running"), 5)
+                        await asyncio.wait({waiter}, timeout=0.05)
                 frame = waiter.result()
             finally:
                 waiter.cancel()

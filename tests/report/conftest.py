@@ -10,11 +10,10 @@ import pytest
 from laserturret.record import McapRecorder
 from laserturret.record import channels as ch
 
-#: The published feedback data; users will not have it, so tests using it skip.
-PUBLISHED_FEEDBACK = Path(__file__).resolve().parents[3] / "shared" / "data" / \
-    "icra2019_feedback_experiment.npz"
-if not PUBLISHED_FEEDBACK.exists():
-    PUBLISHED_FEEDBACK = Path("/work/shared/data/icra2019_feedback_experiment.npz")
+#: The published feedback data, in ``../shared/data`` beside the repository; users will
+#: not have it, so the tests that use it skip.
+PUBLISHED_FEEDBACK = (Path(__file__).resolve().parents[3] / "shared" / "data"
+                      / "icra2019_feedback_experiment.npz")
 
 
 def write_trials_recording(path: Path, participant: int = 1) -> Path:
