@@ -6,6 +6,7 @@ import json
 import math
 
 import numpy as np
+import pytest
 from foxglove.messages import FrameTransforms, Log, SceneUpdate
 from hypothesis import given
 from hypothesis import strategies as st
@@ -98,3 +99,39 @@ def test_docs_list_every_topic() -> None:
     doc = (Path(__file__).resolve().parents[2] / "docs" / "recording.md").read_text()
     for topic in ch.CHANNELS:
         assert f"| `{topic}` |" in doc, topic
+
+
+def _result(tx: float, ty: float, yaw: float, sx: float, sy: float, syaw: float) -> object:
+    from laserturret.geometry.frames import Pose4
+    from laserturret.relloc.solver import RellocReason, RellocResult
+
+    return RellocResult(Pose4(tx, ty, 0.0, yaw), 1.0, True, RellocReason.ACCEPTED, 100, 0, 0,
+                        0.0, sx, sy, syaw, 40.0, 1.0, 5)
+
+
+def test_user_estimate_is_the_inverse_pose_with_its_ellipse() -> None:
+    result = _result(2.0, -2.0, 0.0, 0.1, 0.3, 0.0)
+    msg = _decode(ch.relloc_user_estimate(0, result))  # type: ignore[arg-type]
+    cyl = msg["entities"][0]["cylinders"][0]  # type: ignore[index]
+    assert (cyl["pose"]["position"]["x"], cyl["pose"]["position"]["y"]) == (-2.0, 2.0)
+    assert (cyl["size"]["x"], cyl["size"]["y"]) == pytest.approx((1.2, 0.4))
+    q = cyl["pose"]["orientation"]  # major axis along y: a quarter turn about z
+    assert abs(q["z"]) == pytest.approx(math.sqrt(0.5))
+
+
+def test_user_estimate_grows_across_the_line_of_sight_with_yaw_doubt() -> None:
+    # The user 3 m in front of the turret: a yaw error moves them sideways (along y).
+    result = _result(-3.0, 0.0, 0.0, 0.01, 0.01, 0.1)
+    msg = _decode(ch.relloc_user_estimate(0, result))  # type: ignore[arg-type]
+    cyl = msg["entities"][0]["cylinders"][0]  # type: ignore[index]
+    assert cyl["pose"]["position"]["x"] == pytest.approx(3.0)
+    assert cyl["size"]["x"] == pytest.approx(4 * math.hypot(0.3, 0.01), rel=1e-6)
+    assert abs(cyl["pose"]["orientation"]["z"]) == pytest.approx(math.sqrt(0.5))
+
+
+def test_no_pose_removes_the_estimate() -> None:
+    from laserturret.relloc.solver import RellocReason, RellocResult
+
+    none = RellocResult(None, math.nan, False, RellocReason.TOO_FEW_PAIRS, 3, 0, 0, 0.0,
+                        math.nan, math.nan, math.nan, 0.0, 0.1, 0)
+    assert "deletions" in _decode(ch.relloc_user_estimate(0, none))  # type: ignore[operator]

@@ -395,14 +395,14 @@ def user(stamp_ns: int, height_m: float) -> SceneUpdate:
 
 
 def relloc_estimate(stamp_ns: int, x_m: float, y_m: float, yaw_rad: float,
-                    sigma_x_m: float, sigma_y_m: float,
-                    frame_id: str = FRAME_BASE) -> SceneUpdate:
+                    sigma_x_m: float, sigma_y_m: float, frame_id: str = FRAME_BASE,
+                    ellipse_yaw_rad: float = 0.0) -> SceneUpdate:
     """Topic :data:`RELLOC_ESTIMATE`: where relloc puts the user (m, in ``frame_id``,
-    facing ``yaw_rad``) with an ellipse of :data:`ELLIPSE_SIGMAS` standard deviations
-    along the frame's axes."""
+    facing ``yaw_rad``) with an ellipse of :data:`ELLIPSE_SIGMAS` standard deviations,
+    ``sigma_x_m`` along the axis at ``ellipse_yaw_rad`` and ``sigma_y_m`` across it."""
     sx = 2 * ELLIPSE_SIGMAS * (sigma_x_m if math.isfinite(sigma_x_m) else 0.0)
     sy = 2 * ELLIPSE_SIGMAS * (sigma_y_m if math.isfinite(sigma_y_m) else 0.0)
-    ellipse = CylinderPrimitive(pose=_pose((x_m, y_m, 0.005)),
+    ellipse = CylinderPrimitive(pose=_pose((x_m, y_m, 0.005), _yaw_quat(ellipse_yaw_rad)),
                                 size=Vector3(x=max(sx, 0.01), y=max(sy, 0.01), z=0.01),
                                 color=_GREEN)
     heading = ArrowPrimitive(pose=_pose((x_m, y_m, 0.01), _yaw_quat(yaw_rad)),
@@ -410,6 +410,30 @@ def relloc_estimate(stamp_ns: int, x_m: float, y_m: float, yaw_rad: float,
                              head_diameter=0.06, color=Color(r=0.1, g=0.8, b=0.3, a=1.0))
     return _entity(stamp_ns, frame_id, "relloc_estimate", cylinders=[ellipse],
                    arrows=[heading])
+
+
+def relloc_user_estimate(stamp_ns: int, result: RellocResult) -> SceneUpdate:
+    """Topic :data:`RELLOC_ESTIMATE` from a relloc result: the user in ``base_frame``
+    (the inverse of the estimated pose of base_frame in human) with the ellipse of its
+    position covariance, propagated from the fit's sigmas of tx, ty and yaw (first
+    order, independent); no estimate removes it."""
+    if result.pose is None:
+        return _deletion(stamp_ns, "relloc_estimate")
+    tx, ty, yaw = result.pose.tx, result.pose.ty, result.pose.yaw
+    c, s = math.cos(yaw), math.sin(yaw)
+    # user = -Rz(-yaw) t; its Jacobians in t and in yaw.
+    j_t = -np.array([[c, s], [-s, c]])
+    j_yaw = -np.array([-s * tx + c * ty, -c * tx - s * ty])
+    sig = [v if math.isfinite(v) else 0.0
+           for v in (result.sigma_tx_m, result.sigma_ty_m, result.sigma_yaw_rad)]
+    cov = j_t @ np.diag([sig[0] ** 2, sig[1] ** 2]) @ j_t.T + np.outer(j_yaw, j_yaw) * sig[2] ** 2
+    eigval, eigvec = np.linalg.eigh(cov)  # ascending: the last is the major axis
+    major = eigvec[:, 1]
+    user = j_t @ np.array([tx, ty])
+    return relloc_estimate(stamp_ns, float(user[0]), float(user[1]), -yaw,
+                           math.sqrt(max(float(eigval[1]), 0.0)),
+                           math.sqrt(max(float(eigval[0]), 0.0)), FRAME_BASE,
+                           math.atan2(float(major[1]), float(major[0])))
 
 
 def planned_path(stamp_ns: int, points_xy_m: ArrayLike,
