@@ -103,8 +103,10 @@ class McapRecorder(ThreadedSink):
     record next to ``format_version``, ``software_version`` and ``started_utc``; by
     convention ``config`` holds the resolved configuration as JSON. Check
     ``stats().status`` after construction: a path that cannot be created leaves the
-    recorder ``failed`` rather than raising. ``opener`` (how the file is created) is the
-    test seam for disk errors.
+    recorder ``failed`` rather than raising. The constructor creates the file and writes
+    its header in the caller's thread (a few system calls): make the recorder at
+    start-up, not in a tick. ``opener`` (how the file is created) is the test seam for
+    disk errors.
     """
 
     def __init__(self, path: str | os.PathLike[str], metadata: Mapping[str, str], *,
