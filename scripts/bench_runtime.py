@@ -60,7 +60,7 @@ async def _one(settings: Settings, seed: int) -> dict[str, Any]:
     wire = _wire_latency_ms(daemon)
     return {
         "success": report.success,
-        "ticks": int(len(lateness)),
+        "ticks": len(lateness),
         "tick_lateness_p50_us": round(float(np.percentile(lateness, 50)), 1),
         "tick_lateness_p99_us": round(float(np.percentile(lateness, 99)), 1),
         "tick_lateness_max_us": round(float(lateness.max()), 1),
