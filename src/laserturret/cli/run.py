@@ -34,6 +34,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     p.add_argument("--loops", type=int, default=1, help="draw: how many times")
     p.add_argument("--repeat", action="store_true",
                    help="start the demo again when it ends, until SIGINT/SIGTERM (the service)")
+    p.add_argument("--record", metavar="FILE.mcap",
+                   help="record every stream to this MCAP file (open it in Foxglove)")
+    p.add_argument("--live", action="store_true",
+                   help="serve the Foxglove live view ([record] live_host, live_port)")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=_run)
 
@@ -43,7 +47,8 @@ def _run(args: argparse.Namespace) -> int:
         print("laserturret: run: --seed must be >= 0 and --loops >= 1", file=sys.stderr)
         return EXIT_USAGE
     settings = load_settings(args.config)
-    options = RunOptions(args.demo, args.seed, args.wall, args.shape, args.loops, args.repeat)
+    options = RunOptions(args.demo, args.seed, args.wall, args.shape, args.loops, args.repeat,
+                         args.record, args.live)
     try:
         report = run_on_loop(_main(settings, options, status=not args.json and sys.stderr.isatty()),
                              settings.loop.event_loop)

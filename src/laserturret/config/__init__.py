@@ -35,7 +35,12 @@ from laserturret.config.imu import ImuConfig
 from laserturret.config.laser import LaserConfig
 from laserturret.config.mobile_base import MobileBaseConfig
 from laserturret.config.relloc import RellocConfig
-from laserturret.config.runtime import ParticipantConfig, RuntimeConfig, SimConfig
+from laserturret.config.runtime import (
+    ParticipantConfig,
+    RecordConfig,
+    RuntimeConfig,
+    SimConfig,
+)
 from laserturret.config.servos import ServosConfig
 from laserturret.errors import ConfigError
 
@@ -53,6 +58,7 @@ __all__ = [
     "MobileBaseConfig",
     "ParticipantConfig",
     "PointingConfig",
+    "RecordConfig",
     "RellocConfig",
     "RuntimeConfig",
     "ServosConfig",
@@ -97,6 +103,7 @@ class Settings(BaseSettings):
     laser: LaserConfig = LaserConfig()
     runtime: RuntimeConfig = RuntimeConfig()
     sim: SimConfig = SimConfig()
+    record: RecordConfig = RecordConfig()
 
     @classmethod
     def settings_customise_sources(

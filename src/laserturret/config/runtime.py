@@ -60,3 +60,11 @@ class SimConfig(Section):
     """The simulated world of the default configuration."""
 
     participant: ParticipantConfig = ParticipantConfig()
+
+
+class RecordConfig(Section):
+    """Recording and the live view (``docs/recording.md``)."""
+
+    dir: str = Field("", description="record every run into this directory ('': only --record)")
+    live_host: str = Field("127.0.0.1", min_length=1, description="the live view's address")
+    live_port: int = Field(8765, ge=0, le=65535, description="the live view's port (0: any)")

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+from collections.abc import Callable
 from enum import Enum
 
 from laserturret.devices.imu import Imu, LedPattern
@@ -80,13 +81,17 @@ class UserFeedback:
         self._base = base
         self._imu = imu
         self._tasks: set[asyncio.Task[None]] = set()
-        #: Every cue given, in order (the recording and the tests read it).
+        #: Every cue given, in order (the tests read it).
         self.history: list[Cue] = []
+        #: Told about every cue (the recorder).
+        self.listeners: list[Callable[[Cue], None]] = []
 
     def cue(self, cue: Cue) -> None:
         """Tell the user about ``cue`` (sound now, LED and vibration in the background)."""
         self.history.append(cue)
         _LOG.info("cue", cue=cue.value)
+        for listener in self.listeners:
+            listener(cue)
         sound = CUE_SOUND[cue]
         if sound is not None and self._base is not None:
             with contextlib.suppress(LaserturretError):

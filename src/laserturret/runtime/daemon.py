@@ -22,6 +22,14 @@ import numpy as np
 from laserturret.config import Settings
 from laserturret.geometry.trajectories import Trajectory, circle
 from laserturret.log import get_logger
+from laserturret.record import (
+    FanOut,
+    LiveServer,
+    McapRecorder,
+    RecordSink,
+    SinkStatus,
+    run_file_name,
+)
 from laserturret.runtime.compose import build_devices, build_infinity, build_models
 from laserturret.runtime.demos import (
     draw,
@@ -32,6 +40,7 @@ from laserturret.runtime.demos import (
 )
 from laserturret.runtime.demos.common import DemoOutcome
 from laserturret.runtime.demos.machine import StateMachine, Transition
+from laserturret.runtime.recording import RunRecorder
 from laserturret.runtime.robot import DemoAborted, Robot, ShutdownReport
 from laserturret.runtime.systemd import Notifier
 from laserturret.runtime.world import SimTruth, SimWorld, build_world, simulated
@@ -53,6 +62,10 @@ class RunOptions:
     loops: int = 1
     repeat: bool = False
     """Run the demo again after it ends, until stopped (the service's way)."""
+    record: str | None = None
+    """Record every stream to this MCAP file (``[record] dir`` records without it)."""
+    live: bool = False
+    """Serve the Foxglove live view (``[record] live_host``/``live_port``)."""
 
 
 @dataclass
@@ -98,9 +111,8 @@ def draw_shape(settings: Settings, shape: str) -> Trajectory:
 
 
 def _demo_coroutine(robot: Robot, options: RunOptions, settings: Settings,
-                    transitions: list[Transition]
+                    listen: list[Callable[[Transition], None]]
                     ) -> tuple[StateMachine[Any], Coroutine[Any, Any, DemoOutcome]]:
-    listen: list[Callable[[Transition], None]] = [transitions.append]
     if options.demo == "go-to-goal":
         m1 = StateMachine("go-to-goal", go_to_goal.State.WAIT_BUTTON, go_to_goal.TRANSITIONS,
                           listeners=listen)
@@ -145,6 +157,8 @@ class Daemon:
         self.robot = Robot(self.devices, self.models, notifier=notifier or Notifier())
         self.transitions: list[Transition] = []
         self.machine: StateMachine[Any] | None = None
+        self.sink: RecordSink | None = None
+        self.recorder: RunRecorder | None = None
         #: Demo runs completed (more than one with ``repeat``).
         self.runs = 0
 
@@ -156,7 +170,12 @@ class Daemon:
             DeviceError: a device did not start (nothing is left running).
         """
         started = time.monotonic()
-        await self.robot.start()
+        self._open_recording()
+        try:
+            await self.robot.start()
+        except BaseException:
+            await self._close_recording()
+            raise
         tick: asyncio.Future[Any] | None = None
         demo: asyncio.Future[Any] | None = None
         stopper: asyncio.Future[Any] | None = None
@@ -169,8 +188,11 @@ class Daemon:
             tick = running = asyncio.ensure_future(self.robot.run())
             stopper = stopping = asyncio.ensure_future(stop.wait())
             while True:
+                listen: list[Callable[[Transition], None]] = [self.transitions.append]
+                if self.recorder is not None:
+                    listen.append(self.recorder.on_transition)
                 machine, coroutine = _demo_coroutine(self.robot, self.options, self.settings,
-                                                     self.transitions)
+                                                     listen)
                 self.machine = machine
                 if self.truth is not None:
                     machine.add_listener(self.truth.on_transition)
@@ -202,10 +224,47 @@ class Daemon:
             if self.world is not None:
                 await self.world.close()
             shutdown = await self._shutdown()
+            await self._close_recording()
         figures = self._figures(outcome, time.monotonic() - started)
         figures["runs"] = self.runs
+        if self.sink is not None:
+            st = self.sink.stats()
+            figures["recording"] = {"path": self.options.record or self.settings.record.dir,
+                                    "status": st.status.value, "written": st.written,
+                                    "dropped": st.dropped, "error": st.error}
         success = outcome is not None and outcome.success
         return RunReport(self.options.demo, success, interrupted, reason, shutdown, figures)
+
+    def _open_recording(self) -> None:
+        sinks: list[RecordSink] = []
+        path = self.options.record
+        if path is None and self.settings.record.dir:
+            path = str(run_file_name(self.settings.record.dir, self.options.demo))
+        if path is not None:
+            meta = {"config": self.settings.model_dump_json(), "demo": self.options.demo,
+                    "seed": str(self.options.seed)}
+            recorder = McapRecorder(path, meta)
+            if recorder.stats().status is SinkStatus.FAILED:
+                _LOG.error("recording not started", path=path, error=recorder.stats().error)
+            sinks.append(recorder)
+        if self.options.live:
+            live = LiveServer(self.settings.record.live_host, self.settings.record.live_port)
+            _LOG.info("live view", url=live.url)
+            sinks.append(live)
+        if not sinks:
+            return
+        self.sink = sinks[0] if len(sinks) == 1 else FanOut(*sinks)
+        self.recorder = RunRecorder(self.sink, self.robot, world=self.world,
+                                    user_height_m=self.settings.body.height_m)
+        self.robot.observers.append(self.recorder)
+        recorder_ = self.recorder
+        self.robot.feedback.listeners.append(
+            lambda cue: recorder_.on_cue(f"cue: {cue.value}", self.robot.clock_ns()))
+
+    async def _close_recording(self) -> None:
+        if self.sink is not None:
+            # Closing joins the writer thread (it flushes the last chunk): off the loop.
+            await asyncio.to_thread(self.sink.close)
 
     async def _shutdown(self) -> ShutdownReport:
         try:

@@ -25,6 +25,7 @@ import time
 from collections import deque
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,7 +45,7 @@ from laserturret.geometry.pointing import Miss, PointingModel, Ray
 from laserturret.geometry.trajectories import Trajectory
 from laserturret.geometry.turret import JointAngles, Turret
 from laserturret.log import get_logger
-from laserturret.relloc.pairing import NS_PER_S, PairingBuffer
+from laserturret.relloc.pairing import NS_PER_S, PairingBuffer, PairSet
 from laserturret.relloc.solver import RellocResult, SolverSettings, submit_solve
 from laserturret.runtime import control
 from laserturret.runtime.safety import BaseStop, BeamEnvelope, BeamRefusal, BeamRefused
@@ -144,6 +145,17 @@ class Counters:
         default_factory=lambda: deque(maxlen=LATENESS_WINDOW))
 
 
+class RobotObserver(Protocol):
+    """Something that watches the robot (the recorder): called after each tick and each
+    relloc solve; must return at once and never raise."""
+
+    def on_tick(self, now_ns: int) -> None:
+        """The tick at ``now_ns`` is done."""
+
+    def on_relloc(self, pairs: PairSet, result: RellocResult, now_ns: int) -> None:
+        """A relloc solve finished."""
+
+
 TickHook = Callable[[Tick, int], None]
 """A per-tick hook of the running demo: ``(tick, now_ns)``; must return at once."""
 
@@ -182,6 +194,8 @@ class Robot:
         self.last_valid_point_ns: int | None = None
         self.holds: dict[BaseStop, str] = {}
         self._hooks: list[TickHook] = []
+        #: Watchers of every tick and solve (the recorder).
+        self.observers: list[RobotObserver] = []
         self._dot_listeners: list[Callable[[int, FloatArray], None]] = []
         self._last_sample_stamp: int | None = None
         self._good_ticks = 0
@@ -288,6 +302,8 @@ class Robot:
             hook(tick, now_ns)
         self._aim(now_ns)
         self.notifier.feed(now_ns)
+        for observer in self.observers:
+            observer.on_tick(now_ns)
 
     def _check_stall(self, tick: Tick) -> None:
         if tick.lateness_s > self.models.runtime.loop_stall_s:
@@ -496,6 +512,8 @@ class Robot:
                                     settings=self.models.solver, fix_z_m=0.0, dot_path=dot_path)
         if result.accepted and result.pose is not None:
             self.frames.set_relloc(result.pose, self.clock_ns())
+        for observer in self.observers:
+            observer.on_relloc(pairs, result, self.clock_ns())
         _LOG.info("relloc", accepted=result.accepted, reason=result.reason.value,
                   residual_deg=round(result.residual_deg, 2), pairs=result.n_pairs)
         return result

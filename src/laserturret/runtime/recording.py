@@ -1,0 +1,144 @@
+"""What a running robot records and shows live: every stream, as ``record.channels`` names it.
+
+A :class:`RunRecorder` observes the robot after each tick and logs to one sink (an MCAP
+file, the Foxglove live server, or both). The sink never blocks and never raises; the
+writing happens in its own thread. What costs the tick most is building the Foxglove
+scene messages, so the per-tick streams (IMU, pointing, laser target and joints,
+odometry, frames) go every tick and the scene entities, base feedback and truth at
+:data:`SCENE_EVERY` ticks.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from laserturret.record import channels as ch
+from laserturret.record.sink import RecordSink
+from laserturret.runtime.demos.machine import Transition
+from laserturret.runtime.targets import NoRelloc
+
+if TYPE_CHECKING:
+    from laserturret.relloc.pairing import PairSet
+    from laserturret.relloc.solver import RellocResult
+    from laserturret.runtime.robot import Robot
+    from laserturret.runtime.world import SimWorld
+
+#: Scene entities, base feedback and truth every this many ticks (10 Hz at 50 Hz).
+SCENE_EVERY = 5
+
+
+class RunRecorder:
+    """Logs a robot's run to ``sink`` (see the module docstring)."""
+
+    def __init__(self, sink: RecordSink, robot: Robot, *, world: SimWorld | None = None,
+                 user_height_m: float = 1.8) -> None:
+        self.sink = sink
+        self.robot = robot
+        self.world = world
+        self.user_height_m = user_height_m
+        self._ticks = 0
+        self._last_sample: int | None = None
+        self._last_health: dict[str, int] = {}
+
+    # --- observer hooks (called by the robot) ------------------------------------
+
+    def on_tick(self, now_ns: int) -> None:
+        """After a tick: the streams of this tick."""
+        r, log = self.robot, self.sink.log
+        self._ticks += 1
+        sample = r.devices.imu.latest()
+        if sample is not None and sample.stamp_ns != self._last_sample:
+            self._last_sample = sample.stamp_ns
+            log(ch.IMU, ch.imu(sample.q_world_sensor, sample.seq, sample.link), sample.stamp_ns)
+            p = r.pointed
+            if p is not None:
+                floor_base = None
+                if p.point is not None:
+                    try:
+                        floor_base = r.frames.base_in_human().inverse().apply(p.point)
+                    except NoRelloc:
+                        floor_base = None
+                log(ch.POINTING, ch.pointing(p.ray.origin, p.ray.direction, p.point,
+                                             floor_base, None if p.miss is None
+                                             else p.miss.name.lower()), p.stamp_ns)
+        beam = r.beam
+        log(ch.LASER_TARGET, ch.laser_target(
+            beam.target_base if beam.on else None, beam.on,
+            None if beam.refused is None else beam.refused.reason.value), now_ns)
+        if beam.on and beam.joints is not None:
+            log(ch.JOINT_COMMAND, ch.joint_command(beam.joints.pan_rad, beam.joints.tilt_rad,
+                                                   False), now_ns)
+        odo = r.devices.base.odometry
+        if odo is not None:
+            pose = odo.pose
+            log(ch.BASE_ODOMETRY, ch.base_odometry(pose.x_m, pose.y_m, pose.yaw_rad,
+                                                   odo.v_mps, odo.omega_radps), odo.stamp_ns)
+        log(ch.TRANSFORMS, ch.transforms(now_ns, self._links()), now_ns)
+        self._health(now_ns)
+        if self._ticks % SCENE_EVERY == 0:
+            self._scene(now_ns)
+
+    def on_relloc(self, pairs: PairSet, result: RellocResult, now_ns: int) -> None:
+        """After a solve: its inputs and its outcome."""
+        self.sink.log(ch.RELLOC_INPUT, ch.relloc_input(pairs.t_s, pairs.dots, pairs.origins,
+                                                       pairs.directions), now_ns)
+        self.sink.log(ch.RELLOC_RESULT, ch.relloc_result(result), now_ns)
+        if result.pose is not None:
+            self.sink.log(ch.RELLOC_ESTIMATE, ch.relloc_user_estimate(now_ns, result), now_ns)
+
+    def on_transition(self, t: Transition) -> None:
+        """A state change of the demo (the thesis' ``state`` topic)."""
+        detail = ", ".join(f"{k}={v}" for k, v in t.info.items()) or None
+        self.sink.log(ch.STATE, ch.state(t.demo, t.old or None, t.new, detail), t.stamp_ns)
+
+    def on_cue(self, text: str, now_ns: int) -> None:
+        """Something the user was told (a log line in the recording)."""
+        self.sink.log(ch.LOG, ch.log_message(now_ns, "info", text), now_ns)
+
+    # --- pieces -------------------------------------------------------------------
+
+    def _links(self) -> list[ch.Link]:
+        f = self.robot.frames
+        r, m = f.robot_in_odom, f.mount
+        links = [ch.Link.planar(ch.FRAME_ODOM, ch.FRAME_ROBOT, r.tx, r.ty, r.yaw),
+                 ch.Link.planar(ch.FRAME_ROBOT, ch.FRAME_BASE, m.tx, m.ty, m.yaw)]
+        if f.odom_in_human is not None:
+            o = f.odom_in_human
+            links.append(ch.Link.planar(ch.FRAME_HUMAN, ch.FRAME_ODOM, o.tx, o.ty, o.yaw))
+        return links
+
+    def _health(self, now_ns: int) -> None:
+        status = self.robot.devices.servos.status()
+        for name, h in (("pan", status.pan), ("tilt", status.tilt)):
+            if h is not None and self._last_health.get(name) != h.stamp_ns:
+                self._last_health[name] = h.stamp_ns
+                self.sink.log(ch.SERVO_READBACK, ch.servo_readback(
+                    name, h.position_rad, h.temperature_c, h.voltage_v, h.load_fraction),
+                    h.stamp_ns)
+
+    def _scene(self, now_ns: int) -> None:
+        r, log = self.robot, self.sink.log
+        beam = r.beam
+        log(ch.DOT, ch.dot(now_ns, beam.target_base if beam.on else None), now_ns)
+        p = r.pointed
+        if p is not None:
+            log(ch.RAY, ch.ray(now_ns, p.ray.origin, p.ray.direction, p.point), now_ns)
+        log(ch.ROBOT, ch.robot(now_ns), now_ns)
+        if r.frames.odom_in_human is not None:
+            log(ch.USER, ch.user(now_ns, self.user_height_m), now_ns)
+        s = r.devices.base.sensors
+        if s is not None:
+            log(ch.BASE_FEEDBACK, ch.base_feedback(
+                int(s.bumper), int(s.cliff), int(s.wheel_drop), s.buttons, s.battery_v,
+                s.charger, s.overcurrent, r.devices.base.safety.latched), s.stamp_ns)
+        if r.goal_odom is not None:
+            log(ch.PLANNED_PATH, ch.planned_path(now_ns, np.array([
+                [r.frames.robot_in_odom.tx, r.frames.robot_in_odom.ty], list(r.goal_odom)])),
+                now_ns)
+        if self.world is not None:
+            scene = self.world.scene
+            truth = scene.base_in_human()
+            log(ch.SIM_TRUTH, ch.sim_truth(truth.as_array(), None, scene.person.aim_point),
+                now_ns)
