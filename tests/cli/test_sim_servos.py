@@ -39,7 +39,7 @@ def test_sim_servos_serves_the_sdk_and_exits_cleanly(tmp_path: Path, profile: st
     try:
         _wait_for_link(link, proc)
         port = sdk.PortHandler(str(link))
-        assert port.openPort()
+        assert port.setBaudRate(PROFILES[profile].default_baud)
         ph = sdk.PacketHandler(1.0 if PROFILES[profile].protocol == 1 else 2.0)
         for dxl_id in (1, 2):
             # A few tries: the SDK allows 34 ms per reply and the machine may be busy.

@@ -65,7 +65,7 @@ class PatientPort(sdk.PortHandler):  # type: ignore[misc]
 @pytest.fixture
 def sdk_port(sim: ThreadedSimServoBus) -> Iterator[sdk.PortHandler]:
     port = PatientPort(sim.bus.path)
-    assert port.openPort()
+    assert port.setBaudRate(sim.bus.profile.default_baud)
     yield port
     port.closePort()
 
@@ -157,8 +157,17 @@ def test_reg_write_waits_for_action(profile: ServoProfile, sdk_port: sdk.PortHan
 # --- raw bytes -------------------------------------------------------------------------
 
 
-def _exchange(path: str, frame: bytes, wait_s: float = 0.1) -> bytes:
+def _open_at(path: str, baud: int) -> int:
+    """A raw fd on the bus with the line speed set, as a serial tool would."""
     fd = os.open(path, os.O_RDWR | os.O_NOCTTY)
+    attrs = termios.tcgetattr(fd)
+    attrs[4] = attrs[5] = getattr(termios, f"B{baud}")
+    termios.tcsetattr(fd, termios.TCSANOW, attrs)
+    return fd
+
+
+def _exchange(path: str, frame: bytes, baud: int, wait_s: float = 0.1) -> bytes:
+    fd = _open_at(path, baud)
     try:
         os.write(fd, frame)
         out = b""
@@ -182,13 +191,14 @@ def test_never_answered_instructions_stay_silent(profile: ServoProfile,
         Instruction(p, BROADCAST_ID, Inst.ACTION),
     ]
     for pkt in quiet:
-        assert _exchange(sim.bus.path, encode_instruction(pkt), 0.05) == b"", pkt
+        assert _exchange(sim.bus.path, encode_instruction(pkt), profile.default_baud,
+                         0.05) == b"", pkt
 
 
 def test_return_delay_is_a_lower_bound(profile: ServoProfile, sim: ThreadedSimServoBus) -> None:
     sim.call(lambda: sim.bus.servo(1).write(profile.reg("return_delay_time").address,
                                             b"\xfe"))
-    fd = os.open(sim.bus.path, os.O_RDWR | os.O_NOCTTY)
+    fd = _open_at(sim.bus.path, profile.default_baud)
     try:
         t0 = time.perf_counter()
         os.write(fd, encode_instruction(Instruction(profile.protocol, 1, Inst.PING)))
@@ -205,7 +215,7 @@ def test_bulk_read_only_where_the_model_has_it(profile: ServoProfile,
     frame = encode_instruction(Instruction(1, BROADCAST_ID, Inst.BULK_READ,
                                            bytes((0, 2, 1, 36, 2, 2, 36))))
     finder = PacketFinder(1, "status")
-    got = finder.feed(_exchange(sim.bus.path, frame))
+    got = finder.feed(_exchange(sim.bus.path, frame, profile.default_baud))
     if profile.has_bulk_read:
         center = profile.center_tick.to_bytes(2, "little")
         assert got == [Status(1, 1, 0, center), Status(1, 2, 0, center)]
@@ -219,7 +229,7 @@ def test_goal_outside_angle_limits_is_refused(profile: ServoProfile,
     sim.call(lambda: sim.bus.servo(1).write(8, (700).to_bytes(2, "little")))
     frame = encode_instruction(Instruction(1, 1, Inst.WRITE, write_params(
         1, 30, (800).to_bytes(2, "little"))))
-    got = PacketFinder(1, "status").feed(_exchange(sim.bus.path, frame))
+    got = PacketFinder(1, "status").feed(_exchange(sim.bus.path, frame, profile.default_baud))
     assert got == [Status(1, 1, P1Error.ANGLE_LIMIT)]
     assert sim.bus.servo(1).goal_ticks == 512
 
@@ -241,10 +251,33 @@ def test_junk_and_corruption_are_counted(profile: ServoProfile,
     bad = bytearray(good)
     bad[-1] ^= 0x55
     finder = PacketFinder(profile.protocol, "status")
-    got = finder.feed(_exchange(sim.bus.path, b"\x00\x11junk" + bytes(bad) + good))
+    got = finder.feed(_exchange(sim.bus.path, b"\x00\x11junk" + bytes(bad) + good,
+                                  profile.default_baud))
     assert len(got) == 1 and got[0].dxl_id == 1
     stats = sim.bus.stats()
     assert stats.bad_checksum == 1 and stats.junk_bytes >= 6
+
+
+def test_answers_only_at_the_configured_baud(profile: ServoProfile, tmp_path: Path) -> None:
+    wrong = 1_000_000 if profile.default_baud == 57600 else 57600
+    ping = encode_instruction(Instruction(profile.protocol, 1, Inst.PING))
+    with ThreadedSimServoBus(SimServoBus(profile, link=tmp_path / "ttyDXL")) as bus:
+        assert _exchange(bus.path, ping, wrong) == b""
+        deadline = time.monotonic() + 5.0
+        while bus.wrong_baud_bytes < len(ping) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert bus.wrong_baud_bytes == len(ping)
+        got = PacketFinder(profile.protocol, "status").feed(
+            _exchange(bus.path, ping, profile.default_baud))
+        assert [s.dxl_id for s in got] == [1]
+
+
+def test_a_configured_baud_moves_the_bus(tmp_path: Path) -> None:
+    ping = encode_instruction(Instruction(2, 1, Inst.PING))
+    with ThreadedSimServoBus(SimServoBus(MX64_P2, link=tmp_path / "ttyDXL",
+                                         baud_bps=1_000_000)) as bus:
+        assert _exchange(bus.path, ping, 57600) == b""
+        assert len(PacketFinder(2, "status").feed(_exchange(bus.path, ping, 1_000_000))) == 1
 
 
 # --- faults ----------------------------------------------------------------------------
@@ -281,7 +314,7 @@ def test_unplug_and_replug(profile: ServoProfile, sim: ThreadedSimServoBus,
     assert os.path.exists(link)
     # A fresh PortHandler: the old one is stuck "busy" after the exception.
     fresh = PatientPort(link)
-    assert fresh.openPort()
+    assert fresh.setBaudRate(profile.default_baud)
     assert ph.ping(fresh, 1)[0] == profile.model_number
     fresh.closePort()
 

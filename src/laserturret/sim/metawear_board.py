@@ -17,6 +17,11 @@ Time is the board's own (``t_s``), moved by :meth:`MetaMotionR.advance`; tests d
 it explicitly. ``realtime=True`` makes the board follow the loop clock while a link
 is up (the ``sim`` backend and the benchmark).
 
+Advertising: a board not linked to a central advertises its ``name`` and the MetaWear
+service at ``rssi_dbm`` (:attr:`MetaMotionR.advertisement`); :class:`EmulatedAirwaves`
+is the scan seam (:class:`~laserturret.devices.metawear.transport.BleScanner`) over a
+set of boards.
+
 Fault hooks: :meth:`MetaMotionR.drop_link`, ``drop_link_after_writes`` (mid-setup),
 ``advertising = False`` (out of range),
 ``data_delay_s``, :meth:`MetaMotionR.drop_next_data`, ``data_loss_probability``,
@@ -40,7 +45,12 @@ from numpy.typing import ArrayLike
 
 from laserturret.devices.metawear import codec
 from laserturret.devices.metawear.codec import FusionMode, Module
-from laserturret.devices.metawear.transport import DisconnectCallback, NotifyCallback
+from laserturret.devices.metawear.transport import (
+    Advertisement,
+    DisconnectCallback,
+    NotifyCallback,
+    TransportFactory,
+)
 from laserturret.errors import DeviceIOError, DeviceNotFoundError
 from laserturret.geometry.frames import (
     IDENTITY_QUAT,
@@ -253,6 +263,25 @@ class EmulatedTransport:
         self.notify = None
 
 
+class EmulatedAirwaves:
+    """The scan seam over emulated boards: what they advertise, and links to them."""
+
+    def __init__(self, boards: Sequence[MetaMotionR]) -> None:
+        self.boards = list(boards)
+
+    async def scan(self, timeout_s: float) -> list[Advertisement]:
+        """The advertisements of the boards in range and not linked (no waiting)."""
+        await asyncio.sleep(0)
+        return [a for a in (b.advertisement for b in self.boards) if a is not None]
+
+    def transport_factory(self, address: str) -> TransportFactory:
+        """Transports to the board at ``address``."""
+        for board in self.boards:
+            if board.address == address:
+                return board.transport_factory
+        raise DeviceNotFoundError(f"no emulated board at {address}")
+
+
 class MetaMotionR:
     """The emulated board. See the module docstring.
 
@@ -276,8 +305,14 @@ class MetaMotionR:
         battery_mv: int = 4148,
         realtime: bool = False,
         seed: int = 0,
+        address: str = "C8:4B:AA:00:00:01",
+        name: str = "MetaWear",
+        rssi_dbm: int = -60,
     ) -> None:
         self.source = source
+        self.address = address
+        self.name = name
+        self.rssi_dbm = rssi_dbm
         self.device_information: dict[str, str] = {
             codec.DIS_MANUFACTURER_CHAR: "MbientLab Inc",
             codec.DIS_MODEL_CHAR: model,
@@ -331,6 +366,14 @@ class MetaMotionR:
     def linked(self) -> bool:
         """Whether a central is connected."""
         return self._link is not None
+
+    @property
+    def advertisement(self) -> Advertisement | None:
+        """What a scan hears from this board; None while linked or out of range."""
+        if not self.advertising or self.linked:
+            return None
+        service = codec.METABOOT_SERVICE if self.bootloader else codec.METAWEAR_SERVICE
+        return Advertisement(self.address, self.name, self.rssi_dbm, (service,))
 
     def transport_factory(self, on_disconnect: DisconnectCallback) -> EmulatedTransport:
         """The client's :data:`TransportFactory`: a fresh transport to this board."""

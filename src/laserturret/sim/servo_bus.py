@@ -14,6 +14,11 @@ and stops inside a deadband (the AX compliance margin, one tick on the MX), so a
 drawn by the simulated turret lags and steps like the real one. Time comes from an
 injectable ``clock_ns`` and the motion is integrated lazily when a register is read.
 
+Line speed: the bus hears only bytes sent at a bit rate its servos run at (within
+:data:`BAUD_TOLERANCE`, read from the line settings the client made on the pty); other
+bytes are garbage to a UART and are dropped and counted (``wrong_baud_bytes``), so a
+client at the wrong baud gets no answer, as on a real bus.
+
 Faults (:class:`Faults`): drop or corrupt received/sent bytes with a probability, delay
 every reply, and :meth:`SimServoBus.unplug` / :meth:`SimServoBus.replug` the adapter (the
 pty disappears and comes back at the same link path).
@@ -56,6 +61,7 @@ from laserturret.devices.dynamixel.profiles import Register, ServoProfile, get_p
 from laserturret.devices.servo_bus import BusState, CommandResult, ServoBusStatus
 from laserturret.errors import FramingError
 from laserturret.log import get_logger
+from laserturret.sim.line_speed import line_baud_bps
 from laserturret.sim.pty import Pty
 
 # Lazy: it follows the logging configuration current when it logs.
@@ -76,6 +82,8 @@ SIM_VOLTAGE_DV = 120
 SIM_TEMPERATURE_C = 32
 # Present Load while moving, 0.1 % units (a lightly loaded joint).
 SIM_MOVING_LOAD = 40
+# A UART decodes bytes sent up to ~3 % off its own rate (the servos' tolerance).
+BAUD_TOLERANCE = 0.03
 # How long a ThreadedSimServoBus waits for its loop thread to come up or shut down.
 THREAD_START_TIMEOUT_S = 5.0
 
@@ -345,6 +353,8 @@ class SimServoBus:
         self._replies = 0
         self._sync_writes = 0
         self._unsupported = 0
+        #: Bytes dropped because the client's line speed matched no servo's baud.
+        self.wrong_baud_bytes = 0
 
     # --- life cycle ----------------------------------------------------------------
 
@@ -417,7 +427,16 @@ class SimServoBus:
 
     # --- receive -------------------------------------------------------------------
 
+    def _at_servo_baud(self) -> bool:
+        bps = line_baud_bps(self._pty.master_fd) if self._pty.is_open else None
+        if bps is None:
+            return True  # settings unreadable: do not invent a failure
+        return any(abs(s.baud_bps - bps) <= BAUD_TOLERANCE * s.baud_bps for s in self.servos)
+
     def _on_bytes(self, data: bytes) -> None:
+        if not self._at_servo_baud():
+            self.wrong_baud_bytes += len(data)
+            return
         data = self.faults.apply(data, self.faults.drop_rx, self.faults.corrupt_rx)
         for pkt in self._finder.feed(data):
             assert isinstance(pkt, Instruction)

@@ -133,7 +133,8 @@ async def test_soft_limits_clamp_and_never_send_outside(
 
 
 async def test_model_mismatch_is_a_clear_error(tmp_path: Path) -> None:
-    async with SimServoBus(MX64_P1, link=tmp_path / "tty") as sim:
+    # At the AX-12's baud: a bus answers only at its own rate.
+    async with SimServoBus(MX64_P1, link=tmp_path / "tty", baud_bps=1_000_000) as sim:
         bus = DynamixelServoBus(config("ax12"), port=sim.path)
         with pytest.raises(DeviceInitError,
                            match=r"pan servo id 1: register 0 \(model number\) reads 310 "

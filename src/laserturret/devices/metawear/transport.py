@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import asyncio
 from collections.abc import Awaitable, Callable
+from dataclasses import dataclass
 from typing import Protocol, TypeVar
 
 from bleak import BleakClient, BleakScanner
@@ -63,6 +64,68 @@ class GattTransport(Protocol):
 
 TransportFactory = Callable[[DisconnectCallback], GattTransport]
 """Makes a fresh, unconnected transport whose link loss calls the given callback."""
+
+
+@dataclass(frozen=True, slots=True)
+class Advertisement:
+    """One peripheral heard advertising: address, name, signal (dBm), service UUIDs."""
+
+    address: str
+    name: str | None
+    rssi_dbm: int | None
+    service_uuids: tuple[str, ...]
+
+    @property
+    def is_metawear(self) -> bool:
+        """Advertises the MetaWear (or MetaBoot) service, or a MetaWear name."""
+        uuids = {u.lower() for u in self.service_uuids}
+        return (METAWEAR_SERVICE in uuids or METABOOT_SERVICE in uuids
+                or (self.name or "").startswith("MetaWear"))
+
+
+class BleScanner(Protocol):
+    """Who advertises nearby, and a connection to one of them (the scan seam).
+
+    ``scan`` raises ``DeviceNotFoundError`` when there is no usable Bluetooth adapter.
+    """
+
+    async def scan(self, timeout_s: float) -> list[Advertisement]:
+        """Listen for ``timeout_s`` and return every peripheral heard."""
+
+    def transport_factory(self, address: str) -> TransportFactory:
+        """Fresh transports to the peripheral at ``address``."""
+
+
+class BleakBleScanner:
+    """:class:`BleScanner` over bleak (BlueZ on Linux)."""
+
+    def __init__(self, *, adapter: str | None, connect_timeout_s: float,
+                 op_timeout_s: float) -> None:
+        self._adapter = adapter
+        self._connect_timeout_s = connect_timeout_s
+        self._op_timeout_s = op_timeout_s
+
+    async def scan(self, timeout_s: float) -> list[Advertisement]:
+        bluez: BlueZScannerArgs = {"adapter": self._adapter} if self._adapter else {}
+        try:
+            found = await BleakScanner.discover(timeout=timeout_s, return_adv=True, bluez=bluez)
+        except (BleakError, OSError) as err:
+            # No BlueZ, no D-Bus socket, adapter absent or powered off.
+            raise DeviceNotFoundError(
+                f"no usable Bluetooth adapter ({type(err).__name__}: {err or 'no detail'})"
+            ) from err
+        return [
+            Advertisement(dev.address, adv.local_name or dev.name, adv.rssi,
+                          tuple(adv.service_uuids))
+            for dev, adv in found.values()
+        ]
+
+    def transport_factory(self, address: str) -> TransportFactory:
+        return bleak_transport_factory(
+            address=address, name="", adapter=self._adapter,
+            scan_timeout_s=self._connect_timeout_s, connect_timeout_s=self._connect_timeout_s,
+            op_timeout_s=self._op_timeout_s,
+        )
 
 
 class BleakTransport:
