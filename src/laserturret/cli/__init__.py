@@ -24,7 +24,7 @@ EXIT_FAILURE = 1
 EXIT_USAGE = 2
 EXIT_NO_ANSWER = 3
 
-COMMAND_MODULES: tuple[str, ...] = ("turret", "point", "relloc", "sim", "config_cmd")
+COMMAND_MODULES: tuple[str, ...] = ("turret", "point", "relloc", "sim", "config_cmd", "devices")
 
 
 def build_parser() -> argparse.ArgumentParser:
