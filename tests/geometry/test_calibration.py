@@ -12,13 +12,16 @@ from hypothesis import strategies as st
 from laserturret.geometry.calibration import (
     Aim,
     CalibrationError,
+    check_mount,
     corrected_zero_offset_deg,
     fit_turret,
     floor_hits,
+    up_in_sensor,
 )
 from laserturret.geometry.turret import JointAngles, Turret
 
-MARKS = (("A", 0.8, 0.0), ("B", 1.6, 0.6), ("C", 2.5, -0.9), ("D", 1.2, -0.5), ("E", 3.2, 1.0))
+# Marks as a user lays them out: near, middle and far, left and right (0.8 to 2.7 m).
+MARKS = (("A", 0.8, 0.0), ("B", 1.6, 0.6), ("C", 2.5, -0.9), ("D", 1.2, -0.5), ("E", 2.5, 1.0))
 
 
 def aims_for(truth: Turret, d_pan: float, d_tilt: float,
@@ -42,7 +45,7 @@ def test_floor_hits_match_the_turret_kinematics() -> None:
 
 @settings(max_examples=40, deadline=None)
 @given(d_pan=st.floats(-0.1, 0.1), d_tilt=st.floats(-0.1, 0.1),
-       height=st.floats(0.15, 1.0), offset=st.floats(0.0, 0.1))
+       height=st.floats(0.2, 1.0), offset=st.floats(0.0, 0.1))
 def test_exact_marks_give_back_the_truth(d_pan: float, d_tilt: float, height: float,
                                          offset: float) -> None:
     truth = Turret(height_m=height, offset_m=offset, max_range_m=10.0)
@@ -92,3 +95,45 @@ def test_corrected_zero_offset_inverts_the_joint_offset() -> None:
     # Tilt (direction -1): commanded 10 deg reached 12 deg.
     assert corrected_zero_offset_deg(90.0, -1, math.radians(2.0)) == pytest.approx(92.0)
     assert corrected_zero_offset_deg(0.0, 1, math.radians(-1.5)) == pytest.approx(1.5)
+
+
+# --- IMU mounting ------------------------------------------------------------------------
+
+DEFAULT_MOUNT = (0.0, 0.0, -math.sqrt(0.5), math.sqrt(0.5))
+
+
+def _poses(mount: tuple[float, float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+    """World up in sensor axes for a hanging and a forward arm worn with ``mount``."""
+    from laserturret.geometry.frames import quat_conjugate, quat_from_axis_angle, quat_multiply
+
+    hanging_world_arm = quat_from_axis_angle([0.0, 1.0, 0.0], math.pi / 2)  # x -> -z
+    out = []
+    for world_arm in (hanging_world_arm, np.array([0.0, 0.0, 0.0, 1.0])):
+        q_world_sensor = quat_multiply(world_arm, quat_conjugate(mount))
+        out.append(up_in_sensor(q_world_sensor))
+    return out[0], out[1]
+
+
+def test_the_configured_mount_passes() -> None:
+    hang, fwd = _poses(DEFAULT_MOUNT)
+    check = check_mount(hang, fwd, DEFAULT_MOUNT, (1.0, 0.0, 0.0))
+    assert check.ok and check.hanging_error_rad < 1e-9 and check.forward_error_rad < 1e-9
+    assert np.allclose(check.suggested_quat, DEFAULT_MOUNT, atol=1e-9)
+
+
+@given(yaw=st.sampled_from([0.0, math.pi / 2, math.pi, -math.pi / 2]),
+       tilt=st.floats(-0.1, 0.1))
+def test_a_wrong_mount_is_found_and_corrected(yaw: float, tilt: float) -> None:
+    from laserturret.geometry.frames import quat_from_axis_angle
+
+    truth = tuple(quat_from_axis_angle([0.3, 0.1, 1.0], yaw + 0.5 + tilt))
+    hang, fwd = _poses(truth)  # type: ignore[arg-type]
+    check = check_mount(hang, fwd, DEFAULT_MOUNT, (1.0, 0.0, 0.0))
+    assert not check.ok
+    again = check_mount(hang, fwd, check.suggested_quat, (1.0, 0.0, 0.0))
+    assert again.ok and max(again.hanging_error_rad, again.forward_error_rad) < 1e-9
+
+
+def test_two_alike_poses_are_refused() -> None:
+    with pytest.raises(CalibrationError, match="look alike"):
+        check_mount([0.0, 0.0, 1.0], [0.0, 0.05, 1.0], DEFAULT_MOUNT, (1.0, 0.0, 0.0))

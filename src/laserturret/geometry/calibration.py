@@ -1,4 +1,5 @@
-"""Turret calibration from floor marks: zero offsets, height and beam offset (pure).
+"""Calibration from observations: the turret from floor marks, the bracelet's mounting
+from two static poses (pure).
 
 The thesis set the turret's zero and height by hand (3.3.2). Here the user steers the
 dot onto marks at known floor positions in ``base_frame`` and the joint angles that put
@@ -27,9 +28,10 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import least_squares
+from scipy.optimize import least_squares  # type: ignore[import-untyped]  # no stubs
 
 from laserturret.errors import GeometryError
+from laserturret.geometry.frames import quat_conjugate, quat_from_matrix, quat_rotate
 
 FloatArray = NDArray[np.float64]
 
@@ -42,6 +44,8 @@ MAX_RESIDUAL_M = 0.03
 RANK_TOL = 1e-7
 #: Bounds on the fitted offsets (a zero more than 20 deg off is a mounting error).
 MAX_OFFSET_RAD = math.radians(20.0)
+#: Starting tilt offsets of the solver (radians).
+TILT_STARTS_RAD = (0.0, math.radians(-8.0), math.radians(8.0))
 #: Bounds on the fitted height (metres).
 HEIGHT_RANGE_M = (0.02, 3.0)
 
@@ -111,19 +115,29 @@ def _solve(aims: Sequence[Aim], height_m: float, offset_m: float,
 
     def residuals(p: FloatArray) -> FloatArray:
         d_pan, d_tilt, h, t = unpack(p)
-        return (floor_hits(pan + d_pan, tilt + d_tilt, h, t) - marks).ravel()
+        return np.asarray((floor_hits(pan + d_pan, tilt + d_tilt, h, t) - marks).ravel())
 
-    x0 = [0.0, 0.0, height_m] + ([offset_m] if fit_offset else [])
     lo = [-MAX_OFFSET_RAD, -MAX_OFFSET_RAD, HEIGHT_RANGE_M[0]] + ([0.0] if fit_offset else [])
     hi = [MAX_OFFSET_RAD, MAX_OFFSET_RAD, HEIGHT_RANGE_M[1]] + ([0.5] if fit_offset else [])
-    x0 = [min(max(v, a), b) for v, a, b in zip(x0, lo, hi, strict=True)]
-    sol = least_squares(residuals, x0, bounds=(lo, hi), x_scale="jac", xtol=1e-12,
-                        ftol=1e-12, gtol=1e-12)
-    d_pan, d_tilt, h, t = unpack(sol.x)
-    per_mark = np.hypot(*sol.fun.reshape(-1, 2).T)
+    best = None
+    # A few tilt-offset starts: from a start that puts a far mark's beam above the
+    # horizon, the solver can settle in a false minimum.
+    for d_tilt0 in TILT_STARTS_RAD:
+        if np.max(tilt + d_tilt0) >= math.pi / 2:
+            continue
+        x0 = [0.0, d_tilt0, height_m] + ([offset_m] if fit_offset else [])
+        x0 = [min(max(v, a), b) for v, a, b in zip(x0, lo, hi, strict=True)]
+        sol = least_squares(residuals, x0, bounds=(lo, hi), x_scale="jac", xtol=1e-12,
+                            ftol=1e-12, gtol=1e-12)
+        if best is None or sol.cost < best.cost:
+            best = sol
+    if best is None:
+        raise CalibrationError("a recorded tilt points the beam at or above the horizon")
+    d_pan, d_tilt, h, t = unpack(best.x)
+    per_mark = np.hypot(*best.fun.reshape(-1, 2).T)
     fit = TurretFit(d_pan, d_tilt, h, t, tuple(float(r) for r in per_mark),
                     tuple(a.name for a in aims))
-    return fit, np.asarray(sol.jac, dtype=np.float64)
+    return fit, np.asarray(best.jac, dtype=np.float64)
 
 
 def fit_turret(aims: Sequence[Aim], *, height_m: float, offset_m: float, fit_offset: bool,
@@ -188,3 +202,72 @@ def corrected_zero_offset_deg(zero_offset_deg: float, direction: int,
     joint zero is ``zero - direction * d``.
     """
     return zero_offset_deg - direction * math.degrees(joint_offset_rad)
+
+
+# --- IMU mounting from two static poses (docs/imu.md) ----------------------------------
+
+#: A measured "up" this far from the configured mounting's prediction means it is wrong
+#: (a strap sits a few degrees off; a wrong mounting is off by a multiple of 90 deg).
+MOUNT_TOLERANCE_RAD = math.radians(20.0)
+
+
+@dataclass(frozen=True, slots=True)
+class MountCheck:
+    """The static-pose check of the bracelet's mounting.
+
+    ``*_error_rad``: angle between the measured world "up" in sensor axes and the one
+    the configured ``imu_mount_quat``/``arm_axis`` predict, arm hanging and arm forward
+    (palm down). ``suggested_quat`` (x, y, z, w) is the mounting the poses imply, for
+    ``arm_axis = (1, 0, 0)``.
+    """
+
+    hanging_error_rad: float
+    forward_error_rad: float
+    suggested_quat: tuple[float, float, float, float]
+
+    @property
+    def ok(self) -> bool:
+        """Both poses agree with the configuration."""
+        return max(self.hanging_error_rad, self.forward_error_rad) <= MOUNT_TOLERANCE_RAD
+
+
+def up_in_sensor(q_world_sensor: Sequence[float]) -> FloatArray:
+    """World +z in sensor axes for a fusion orientation (x, y, z, w)."""
+    return np.asarray(quat_rotate(quat_conjugate(q_world_sensor), [0.0, 0.0, 1.0]))
+
+
+def _angle(a: FloatArray, b: FloatArray) -> float:
+    c = float(np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b)))
+    return math.acos(min(1.0, max(-1.0, c)))
+
+
+def check_mount(up_hanging_s: Sequence[float], up_forward_s: Sequence[float],
+                mount_quat: Sequence[float], arm_axis: Sequence[float]) -> MountCheck:
+    """Compare two static poses with the configured mounting (docs/imu.md).
+
+    Args:
+        up_hanging_s: world up in sensor axes, arm hanging straight down.
+        up_forward_s: the same, arm straight forward, palm down.
+        mount_quat: ``imu_mount_quat`` (arm frame -> sensor frame), x, y, z, w.
+        arm_axis: ``arm_axis`` in the arm frame.
+
+    Raises:
+        CalibrationError: the two poses are (nearly) parallel: the arm did not move.
+    """
+    hang = np.asarray(up_hanging_s, dtype=np.float64)
+    fwd = np.asarray(up_forward_s, dtype=np.float64)
+    axis = np.asarray(arm_axis, dtype=np.float64)
+    axis = axis / np.linalg.norm(axis)
+    expect_hang = -np.asarray(quat_rotate(mount_quat, axis))
+    expect_fwd = np.asarray(quat_rotate(mount_quat, [0.0, 0.0, 1.0]))
+    a = -hang / np.linalg.norm(hang)
+    z = fwd - np.dot(fwd, a) * a
+    if np.linalg.norm(z) < math.sin(math.radians(30.0)) * np.linalg.norm(fwd):
+        raise CalibrationError("the two poses look alike: hang the arm straight down for "
+                               "the first and hold it straight forward for the second")
+    z = z / np.linalg.norm(z)
+    y = np.cross(z, a)
+    q = quat_from_matrix(np.column_stack([a, y, z]))
+    suggested = tuple(float(c) for c in (q if q[3] >= 0.0 else -q))
+    return MountCheck(_angle(hang, expect_hang), _angle(fwd, expect_fwd),
+                      (suggested[0], suggested[1], suggested[2], suggested[3]))
