@@ -24,7 +24,8 @@ EXIT_FAILURE = 1
 EXIT_USAGE = 2
 EXIT_NO_ANSWER = 3
 
-COMMAND_MODULES: tuple[str, ...] = ("turret", "point", "relloc", "sim", "config_cmd", "devices")
+COMMAND_MODULES: tuple[str, ...] = (
+    "turret", "point", "relloc", "sim", "config_cmd", "devices", "calibrate")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -165,10 +165,23 @@ def describe_scan(report: scan.ScanReport) -> list[str]:
 # --- check -------------------------------------------------------------------------------
 
 
-def make_devices(settings: Settings) -> tuple[ServoBus, MobileBase, Imu]:
-    """The configured devices, not started: the one place ``devices check`` builds them."""
-    return (create_servo_bus(settings.servos), create_mobile_base(settings.mobile_base),
-            create_imu(settings.imu))
+# The only places the bring-up commands build devices (not started); the composition
+# root of the daemon can take these over.
+
+
+def make_servo_bus(settings: Settings) -> ServoBus:
+    """The configured servo bus."""
+    return create_servo_bus(settings.servos)
+
+
+def make_mobile_base(settings: Settings) -> MobileBase:
+    """The configured mobile base."""
+    return create_mobile_base(settings.mobile_base)
+
+
+def make_imu(settings: Settings) -> Imu:
+    """The configured bracelet."""
+    return create_imu(settings.imu)
 
 
 async def _run_one(name: str, device: ServoBus | MobileBase | Imu, what: str,
@@ -188,19 +201,21 @@ async def _run_one(name: str, device: ServoBus | MobileBase | Imu, what: str,
 async def run_checks(settings: Settings, only: set[str], timeout_s: float
                      ) -> list[check.CheckResult]:
     """Start, check and close each selected device in turn."""
-    servos, base, imu = make_devices(settings)
     results: list[check.CheckResult] = []
     if "servos" in only:
+        servos = make_servo_bus(settings)
         s = settings.servos
         results += await _run_one(
             "servos", servos, f"the {s.backend} servo bus on {s.port}",
             lambda: check.check_servos(servos, s, timeout_s=timeout_s))
     if "base" in only:
+        base = make_mobile_base(settings)
         m = settings.mobile_base
         results += await _run_one(
             "mobile base", base, f"the {m.backend} base on {m.port}",
             lambda: check.check_mobile_base(base, timeout_s=timeout_s))
     if "imu" in only:
+        imu = make_imu(settings)
         i = settings.imu
         target = i.address or f"the board named {i.name!r}"
         results += await _run_one(

@@ -6,14 +6,20 @@ dot onto marks at known floor positions in ``base_frame`` and the joint angles t
 it there are recorded. Those are the angles *as commanded* under the current
 calibration; the turret really sits at ``commanded + offset`` on each joint. The fit
 finds the two joint offsets, the height ``H`` of the tilt axis and (offset model) the
-beam offset ``T`` that best explain the marks, by least squares on the floor distance
-between each mark and where the beam would land.
+beam offset ``T`` that best explain the marks, by least squares on the difference
+between the recorded joint angles and those that would hit each mark (aiming errors,
+a servo tick or the user's eye, are about equal in angle; on the floor they grow
+steeply with distance). The residual reported per mark is on the floor: the distance
+between the mark and where the fitted turret puts the dot.
 
 On the floor the beam of :mod:`laserturret.geometry.turret` lands at distance
 ``r = T / cos t + H tan t`` from the pan axis, in the direction of the pan angle; with
 marks at three or more different distances ``H``, ``T`` and the tilt offset separate
-(one ``tan``, one ``sec`` and a shift of ``t``). Pan offset is a rotation of every mark
-about the pan axis, so any mark off the axis fixes it.
+(one ``tan``, one ``sec`` and a shift of ``t``), but only weakly: over the usual tilts
+(40 to 80 deg) ``sec`` and ``tan`` are nearly proportional, so a tick of aiming error
+moves ``H`` and ``T`` by centimetres. ``T`` is a ruler measurement on the turret; fit it
+only with many marks spread from near to far, and read the standard errors. Pan offset
+is a rotation of every mark about the pan axis, so any mark off the axis fixes it.
 
 A fit whose worst mark lies farther than ``max_residual_m`` from its prediction is
 refused; with four or more marks each is left out in turn, and a mark whose removal
@@ -22,12 +28,13 @@ makes the rest agree is named as the one that disagrees.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares  # type: ignore[import-untyped]  # no stubs
 
 from laserturret.errors import GeometryError
@@ -40,11 +47,14 @@ MIN_MARKS = 3
 #: Default acceptance: each mark within 3 cm of where the fitted turret puts the dot
 #: (a dot is ~5 mm wide; a user aims within about a centimetre).
 MAX_RESIDUAL_M = 0.03
+#: Aiming error per joint for the standard errors: a user centring a dot by eye does
+#: about as well as one MX-64 tick (0.09 deg) at a couple of metres.
+AIM_SIGMA_RAD = math.radians(0.1)
 #: Relative singular value below which the marks cannot separate the unknowns.
 RANK_TOL = 1e-7
 #: Bounds on the fitted offsets (a zero more than 20 deg off is a mounting error).
 MAX_OFFSET_RAD = math.radians(20.0)
-#: Starting tilt offsets of the solver (radians).
+#: Starting tilt offsets of the solver (radians): some starts settle in a false minimum.
 TILT_STARTS_RAD = (0.0, math.radians(-8.0), math.radians(8.0))
 #: Bounds on the fitted height (metres).
 HEIGHT_RANGE_M = (0.02, 3.0)
@@ -85,6 +95,9 @@ class TurretFit:
     offset_m: float
     residuals_m: tuple[float, ...]
     names: tuple[str, ...]
+    sigmas: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    """Standard errors of the four values for the ``aim_sigma_rad`` given to the fit
+    (0 for a value held fixed)."""
 
     @property
     def rms_m(self) -> float:
@@ -104,6 +117,19 @@ def floor_hits(pan_rad: FloatArray, tilt_rad: FloatArray, height_m: float,
     return np.stack([r * np.cos(pan_rad), r * np.sin(pan_rad)], axis=-1)
 
 
+def aim_angles(x_m: FloatArray, y_m: FloatArray, height_m: float,
+               offset_m: float) -> tuple[FloatArray, FloatArray]:
+    """True joint angles that put the beam on floor points (the turret's exact inverse)."""
+    l_m = np.hypot(x_m, y_m)
+    d_m = np.hypot(l_m, height_m)
+    tilt = np.arctan2(-height_m, l_m) + np.arccos(np.clip(offset_m / d_m, -1.0, 1.0))
+    return np.arctan2(y_m, x_m), tilt
+
+
+def _wrap(a: FloatArray) -> FloatArray:
+    return np.asarray((a + np.pi) % (2.0 * np.pi) - np.pi)
+
+
 def _solve(aims: Sequence[Aim], height_m: float, offset_m: float,
            fit_offset: bool) -> tuple[TurretFit, FloatArray]:
     pan = np.array([a.pan_rad for a in aims])
@@ -113,35 +139,35 @@ def _solve(aims: Sequence[Aim], height_m: float, offset_m: float,
     def unpack(p: FloatArray) -> tuple[float, float, float, float]:
         return float(p[0]), float(p[1]), float(p[2]), float(p[3]) if fit_offset else offset_m
 
+    # In joint angles, not on the floor: far marks would otherwise dominate the fit.
     def residuals(p: FloatArray) -> FloatArray:
         d_pan, d_tilt, h, t = unpack(p)
-        return np.asarray((floor_hits(pan + d_pan, tilt + d_tilt, h, t) - marks).ravel())
+        want_pan, want_tilt = aim_angles(marks[:, 0], marks[:, 1], h, t)
+        return np.concatenate([_wrap(pan + d_pan - want_pan), tilt + d_tilt - want_tilt])
 
     lo = [-MAX_OFFSET_RAD, -MAX_OFFSET_RAD, HEIGHT_RANGE_M[0]] + ([0.0] if fit_offset else [])
     hi = [MAX_OFFSET_RAD, MAX_OFFSET_RAD, HEIGHT_RANGE_M[1]] + ([0.5] if fit_offset else [])
     best = None
-    # A few tilt-offset starts: from a start that puts a far mark's beam above the
-    # horizon, the solver can settle in a false minimum.
     for d_tilt0 in TILT_STARTS_RAD:
-        if np.max(tilt + d_tilt0) >= math.pi / 2:
-            continue
-        x0 = [0.0, d_tilt0, height_m] + ([offset_m] if fit_offset else [])
+        x0 = [0.0, d_tilt0, height_m] + ([min(offset_m, 0.5)] if fit_offset else [])
         x0 = [min(max(v, a), b) for v, a, b in zip(x0, lo, hi, strict=True)]
         sol = least_squares(residuals, x0, bounds=(lo, hi), x_scale="jac", xtol=1e-12,
                             ftol=1e-12, gtol=1e-12)
         if best is None or sol.cost < best.cost:
             best = sol
-    if best is None:
-        raise CalibrationError("a recorded tilt points the beam at or above the horizon")
+    assert best is not None
     d_pan, d_tilt, h, t = unpack(best.x)
-    per_mark = np.hypot(*best.fun.reshape(-1, 2).T)
+    if np.max(tilt + d_tilt) >= math.pi / 2:
+        raise CalibrationError("a recorded tilt points the beam at or above the horizon")
+    per_mark = np.hypot(*(floor_hits(pan + d_pan, tilt + d_tilt, h, t) - marks).T)
     fit = TurretFit(d_pan, d_tilt, h, t, tuple(float(r) for r in per_mark),
                     tuple(a.name for a in aims))
     return fit, np.asarray(best.jac, dtype=np.float64)
 
 
 def fit_turret(aims: Sequence[Aim], *, height_m: float, offset_m: float, fit_offset: bool,
-               max_residual_m: float = MAX_RESIDUAL_M) -> TurretFit:
+               max_residual_m: float = MAX_RESIDUAL_M,
+               aim_sigma_rad: float = AIM_SIGMA_RAD) -> TurretFit:
     """The calibration that best explains ``aims``.
 
     Args:
@@ -150,6 +176,7 @@ def fit_turret(aims: Sequence[Aim], *, height_m: float, offset_m: float, fit_off
             kept as given unless ``fit_offset``).
         fit_offset: also fit ``T`` (the offset model; needs marks at three distances).
         max_residual_m: refuse the fit if any mark is farther than this.
+        aim_sigma_rad: the aiming error per joint, for the reported standard errors.
 
     Raises:
         CalibrationError: too few marks, marks that cannot separate the unknowns (all at
@@ -169,7 +196,9 @@ def fit_turret(aims: Sequence[Aim], *, height_m: float, offset_m: float, fit_off
             + (" and beam offset" if fit_offset else "")
             + ": put them at different distances from the turret (near, middle, far)")
     if fit.max_residual_m <= max_residual_m:
-        return fit
+        cov = np.linalg.inv(jac.T @ jac) * aim_sigma_rad**2
+        sd = [float(math.sqrt(max(c, 0.0))) for c in np.diag(cov)] + [0.0]
+        return dataclasses.replace(fit, sigmas=(sd[0], sd[1], sd[2], sd[3]))
     bad = _disagreeing(aims, fit, height_m, offset_m, fit_offset, max_residual_m)
     worst = ", ".join(f"{n} {r * 1000:.0f} mm" for n, r in
                       sorted(zip(fit.names, fit.residuals_m, strict=True),
@@ -231,7 +260,7 @@ class MountCheck:
         return max(self.hanging_error_rad, self.forward_error_rad) <= MOUNT_TOLERANCE_RAD
 
 
-def up_in_sensor(q_world_sensor: Sequence[float]) -> FloatArray:
+def up_in_sensor(q_world_sensor: ArrayLike) -> FloatArray:
     """World +z in sensor axes for a fusion orientation (x, y, z, w)."""
     return np.asarray(quat_rotate(quat_conjugate(q_world_sensor), [0.0, 0.0, 1.0]))
 
@@ -241,8 +270,8 @@ def _angle(a: FloatArray, b: FloatArray) -> float:
     return math.acos(min(1.0, max(-1.0, c)))
 
 
-def check_mount(up_hanging_s: Sequence[float], up_forward_s: Sequence[float],
-                mount_quat: Sequence[float], arm_axis: Sequence[float]) -> MountCheck:
+def check_mount(up_hanging_s: ArrayLike, up_forward_s: ArrayLike, mount_quat: ArrayLike,
+                arm_axis: ArrayLike) -> MountCheck:
     """Compare two static poses with the configured mounting (docs/imu.md).
 
     Args:

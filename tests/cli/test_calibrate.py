@@ -1,0 +1,200 @@
+"""``laserturret calibrate turret|imu`` against the simulated turret and bracelet."""
+
+from __future__ import annotations
+
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+import tomlkit
+
+from laserturret.cli import calibrate as calibrate_cli
+from laserturret.cli import main
+from laserturret.cli.config_file import update_file
+from laserturret.config import Settings, load_settings
+from laserturret.devices.dynamixel.profiles import MX64_P2
+from laserturret.devices.imu import Imu
+from laserturret.devices.metawear.client import MetaWearImu
+from laserturret.geometry.frames import quat_conjugate, quat_from_axis_angle, quat_multiply
+from laserturret.geometry.turret import JointAngles, Turret
+from laserturret.sim.metawear_board import MetaMotionR, ScriptedMotion
+from laserturret.sim.servo_bus import SimServoBus, ThreadedSimServoBus
+
+REPO = Path(__file__).resolve().parents[2]
+
+# The simulated turret as built: zeros and height differ from what config.toml says
+# (pan 0, tilt 90 deg, 0.30 m); the beam offset is the configured 0.075 m.
+TRUE_PAN_ZERO_DEG = 1.7
+TRUE_TILT_ZERO_DEG = 87.6
+TRUE_HEIGHT_M = 0.335
+MARKS = ((0.6, 0.2), (1.2, -0.6), (2.0, 0.5), (1.5, 1.2), (0.9, -1.1))
+
+
+def _config(tmp_path: Path, port: str) -> Path:
+    cfg = tmp_path / "config.toml"
+    shutil.copy(REPO / "config.toml", cfg)
+    update_file(cfg, {"servos.backend": "dynamixel", "servos.port": port})
+    return cfg
+
+
+def _steps_for(settings: Settings, marks: tuple[tuple[float, float], ...],
+               misplace: int | None = None) -> list[str]:
+    """A user who watches the true dot: nudge from the configured aim onto each mark."""
+    believed = Turret.from_config(settings.turret)
+    real = Turret(height_m=TRUE_HEIGHT_M, offset_m=0.075, max_range_m=7.0)
+    s = settings.servos
+    d_pan = s.pan.direction * (s.pan.zero_offset_deg - TRUE_PAN_ZERO_DEG)
+    d_tilt = s.tilt.direction * (s.tilt.zero_offset_deg - TRUE_TILT_ZERO_DEG)
+    steps = []
+    for k, (x, y) in enumerate(marks):
+        nominal = believed.inverse((x, y, 0.0))
+        # A slipped tape measure: the mark on the floor is not where the command was told.
+        want = real.inverse((x + (0.3 if k == misplace else 0.0), y, 0.0))
+        steps += [f"pan {math.degrees(want.pan_rad) - d_pan - math.degrees(nominal.pan_rad)!r}",
+                  f"tilt {math.degrees(want.tilt_rad) - d_tilt - math.degrees(nominal.tilt_rad)!r}",
+                  "mark"]
+    return steps
+
+
+def _true_dot(ticks: dict[int, int]) -> np.ndarray:
+    """Where the real turret puts the dot for goal ticks (ids 1 pan, 2 tilt)."""
+    p = MX64_P2
+    servo_deg = {i: math.degrees((t - p.center_tick) * p.rad_per_tick) for i, t in ticks.items()}
+    pan = math.radians(servo_deg[1] - TRUE_PAN_ZERO_DEG)
+    tilt = math.radians(-(servo_deg[2] - TRUE_TILT_ZERO_DEG))
+    hit = Turret(height_m=TRUE_HEIGHT_M, offset_m=0.075).hit(JointAngles(pan, tilt))
+    assert hit is not None
+    return hit[:2]
+
+
+def test_calibration_recovers_zero_offsets_and_height(tmp_path: Path,
+                                                      capsys: pytest.CaptureFixture[str]
+                                                      ) -> None:
+    with ThreadedSimServoBus(SimServoBus(MX64_P2, link=tmp_path / "dxl")) as bus:
+        cfg = _config(tmp_path, bus.path)
+        before = cfg.read_text()
+        steps = _steps_for(load_settings(cfg), MARKS)
+        args = ["--config", str(cfg), "calibrate", "turret"]
+        for x, y in MARKS:
+            args += ["--mark", f"{x},{y}"]
+        for s in steps:
+            args += ["--step", s]
+        assert main(args) == 0
+        sent = [ticks for _, ticks in bus.sync_history if set(ticks) == {1, 2}]
+    out = capsys.readouterr().out
+    assert "M1: residual" in out and "written to" in out
+    # The scripted user really put the simulated dot on every mark.
+    for x, y in MARKS:
+        assert min(np.hypot(*(_true_dot(t) - (x, y))) for t in sent) < 0.005
+    after = load_settings(cfg)
+    assert after.servos.pan.zero_offset_deg == pytest.approx(TRUE_PAN_ZERO_DEG, abs=0.2)
+    assert after.servos.tilt.zero_offset_deg == pytest.approx(TRUE_TILT_ZERO_DEG, abs=0.2)
+    assert after.turret.height_m == pytest.approx(TRUE_HEIGHT_M, abs=0.005)
+    assert after.turret.offset_m == 0.075  # a ruler measurement: kept unless --fit-offset
+    # Comments and layout kept: every line but the three values is unchanged.
+    changed = [(a, b) for a, b in zip(before.splitlines(), cfg.read_text().splitlines(),
+                                      strict=True) if a != b]
+    assert len(changed) == 3
+    assert all(a.split("#")[1:] == b.split("#")[1:] for a, b in changed)
+    assert main(["config", "check", str(cfg)]) == 0
+
+
+def test_a_misplaced_mark_is_refused_and_nothing_written(tmp_path: Path,
+                                                         capsys: pytest.CaptureFixture[str]
+                                                         ) -> None:
+    with ThreadedSimServoBus(SimServoBus(MX64_P2, link=tmp_path / "dxl")) as bus:
+        cfg = _config(tmp_path, bus.path)
+        before = cfg.read_text()
+        steps = _steps_for(load_settings(cfg), MARKS, misplace=3)
+        args = ["--config", str(cfg), "calibrate", "turret", "--step", ";".join(steps)]
+        for x, y in MARKS:
+            args += ["--mark", f"{x},{y}"]
+        assert main(args) == 3
+    err = capsys.readouterr().err
+    assert "fit refused: marks disagree: M4" in err
+    assert cfg.read_text() == before
+
+
+@pytest.mark.parametrize(("extra", "message"), [
+    (["--mark", "1,0", "--mark", "2,1"], "need at least 3"),
+    (["--mark", "1,x", "--mark", "2,1", "--mark", "1,1"], "--mark: expected X,Y"),
+    (["--mark", "1,0", "--mark", "2,1", "--mark", "1,1", "--step", "jump 3"], "--step:"),
+    (["--mark", "1,0", "--mark", "2,1", "--mark", "1,1", "--step", "pan 1"],
+     "commands ran out before mark M1"),
+])
+def test_bad_input_exits_2(tmp_path: Path, extra: list[str], message: str,
+                           capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = tmp_path / "config.toml"
+    shutil.copy(REPO / "config.toml", cfg)
+    assert main(["--config", str(cfg), "calibrate", "turret", *extra]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_calibrate_turret_needs_a_config_file(capsys: pytest.CaptureFixture[str],
+                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.delenv("LASERTURRET_CONFIG", raising=False)
+    assert main(["calibrate", "turret", "--mark", "1,0"]) == 2
+    assert "--config FILE" in capsys.readouterr().err
+
+
+# --- imu ---------------------------------------------------------------------------------
+
+
+class _Arm:
+    """The wearer: the arm pose the emulated board feels, set by the guided prompts."""
+
+    def __init__(self, mount: tuple[float, float, float, float]) -> None:
+        self.mount = mount
+        self.world_arm = np.array([0.0, 0.0, 0.0, 1.0])
+
+    def orientation_at(self, t_s: float) -> tuple[float, float, float, float]:
+        q = quat_multiply(self.world_arm, quat_conjugate(self.mount))
+        return (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
+
+
+async def _run_imu(mount: tuple[float, float, float, float]) -> calibrate_cli.MountCheck:
+    arm = _Arm(mount)
+    board = MetaMotionR(ScriptedMotion.still(), realtime=True)
+    board.source = arm
+    imu: Imu = MetaWearImu(Settings().imu, board.transport_factory)
+    poses = {"hanging": quat_from_axis_angle([0.0, 1.0, 0.0], math.pi / 2),
+             "forward": np.array([0.0, 0.0, 0.0, 1.0])}
+
+    async def ready(name: str, _how: str) -> None:
+        arm.world_arm = poses[name]
+
+    await imu.start()
+    try:
+        return await calibrate_cli.imu_session(imu, Settings(), ready)
+    finally:
+        await imu.close()
+
+
+async def test_imu_check_passes_with_the_configured_mount() -> None:
+    result = await _run_imu(Settings().pointing.imu_mount_quat)
+    assert result.ok and math.degrees(result.hanging_error_rad) < 1.0
+
+
+async def test_imu_check_finds_a_board_worn_turned() -> None:
+    turned = tuple(float(c) for c in quat_from_axis_angle([0.0, 0.0, 1.0], math.pi / 2))
+    result = await _run_imu(turned)  # type: ignore[arg-type]
+    assert not result.ok
+    assert np.allclose(np.abs(result.suggested_quat), np.abs(turned), atol=0.02)
+
+
+def test_calibrate_imu_command_on_the_sim_bracelet(capsys: pytest.CaptureFixture[str]) -> None:
+    # The sim bracelet lies still with identity orientation: both poses read the same
+    # "up", which is no pair of poses at all.
+    assert main(["calibrate", "imu", "--yes"]) == 3
+    assert "poses look alike" in capsys.readouterr().err
+
+
+def test_written_config_keeps_comments(tmp_path: Path) -> None:
+    cfg = tmp_path / "config.toml"
+    shutil.copy(REPO / "config.toml", cfg)
+    update_file(cfg, {"turret.height_m": 0.4})
+    doc = tomlkit.parse(cfg.read_text())
+    assert doc["turret"]["height_m"] == 0.4  # type: ignore[index]
+    assert "# tilt axis above the floor" in cfg.read_text()
