@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import tomlkit
+from pydantic import BaseModel
 from tomlkit.exceptions import TOMLKitError
 from tomlkit.items import Table
 from tomlkit.toml_document import TOMLDocument
@@ -106,3 +107,48 @@ def update_file(path: Path, values: Mapping[str, Any]) -> Settings:
     for dotted, value in values.items():
         set_key(doc, dotted, value)
     return write_document(path, doc)
+
+
+# --- a whole commented configuration -----------------------------------------------------
+
+
+def _toml_value(value: Any) -> Any:
+    if isinstance(value, tuple | list):
+        return [_toml_value(v) for v in value]
+    return value
+
+
+def _section_table(model: BaseModel) -> Table:
+    """One section as a table: its docstring's first line, then every key with its
+    description as a comment; unset optional keys as commented-out lines."""
+    table = tomlkit.table()
+    doc = (type(model).__doc__ or "").strip().splitlines()
+    if doc:
+        table.add(tomlkit.comment(doc[0]))
+    subsections: list[tuple[str, BaseModel]] = []
+    for name, field in type(model).model_fields.items():
+        value = getattr(model, name)
+        if isinstance(value, BaseModel):
+            subsections.append((name, value))
+            continue
+        if value is None:
+            table.add(tomlkit.comment(f"{name} = ...  # unset: {field.description or 'optional'}"))
+            continue
+        item = tomlkit.item(_toml_value(value))
+        if field.description:
+            item.comment(field.description)
+        table.add(name, item)
+    for name, sub in subsections:
+        table.add(name, _section_table(sub))
+    return table
+
+
+def render_document(settings: Settings, header: list[str]) -> TOMLDocument:
+    """Every key of ``settings`` (the defaults, say) as a commented TOML document."""
+    doc = tomlkit.document()
+    for line in header:
+        doc.add(tomlkit.comment(line))
+    for name in type(settings).model_fields:
+        doc.add(tomlkit.nl())
+        doc.add(name, _section_table(getattr(settings, name)))
+    return doc

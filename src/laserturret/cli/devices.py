@@ -34,18 +34,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     s = cmds.add_parser("scan", help="list serial ports, servos, Kobuki and MetaWear boards "
                                      "(read-only)")
     s.add_argument("--json", action="store_true", help="one JSON object on stdout")
-    s.add_argument("--port", action="append", default=[], metavar="PATH",
-                   help="also probe this serial device (repeatable), e.g. a simulator's link")
-    s.add_argument("--baud", action="append", type=_baud, metavar="BPS",
-                   help="Dynamixel rate to try (repeatable; default 57600 and 1000000)")
-    s.add_argument("--ids", type=_ids, default=scan.ALL_IDS, metavar="RANGE",
-                   help="Dynamixel IDs to ping over Protocol 1.0, e.g. 1-20 or 1,2,7 "
-                        "(default 0-252; Protocol 2.0 uses one broadcast ping)")
-    s.add_argument("--reply-extra-ms", type=float, default=0.0, metavar="MS",
-                   help="extra wait for each servo reply (slow adapters, busy hosts)")
-    s.add_argument("--ble-timeout", type=float, default=5.0, metavar="S",
-                   help="how long to listen for MetaWear boards (default 5 s)")
-    s.add_argument("--no-bluetooth", action="store_true", help="skip the Bluetooth scan")
+    add_scan_arguments(s)
     s.set_defaults(func=_scan)
     c = cmds.add_parser("check", help="start each configured device and check it")
     c.add_argument("--json", action="store_true", help="one JSON object on stdout")
@@ -54,6 +43,22 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     c.add_argument("--timeout", type=float, default=check.CHECK_TIMEOUT_S, metavar="S",
                    help=f"bound on each wait (default {check.CHECK_TIMEOUT_S:g} s)")
     c.set_defaults(func=_check)
+
+
+def add_scan_arguments(p: argparse.ArgumentParser) -> None:
+    """The scan options (``devices scan`` and ``config init`` share them)."""
+    p.add_argument("--port", action="append", default=[], metavar="PATH",
+                   help="also probe this serial device (repeatable), e.g. a simulator's link")
+    p.add_argument("--baud", action="append", type=_baud, metavar="BPS",
+                   help="Dynamixel rate to try (repeatable; default 57600 and 1000000)")
+    p.add_argument("--ids", type=_ids, default=scan.ALL_IDS, metavar="RANGE",
+                   help="Dynamixel IDs to ping over Protocol 1.0, e.g. 1-20 or 1,2,7 "
+                        "(default 0-252; Protocol 2.0 uses one broadcast ping)")
+    p.add_argument("--reply-extra-ms", type=float, default=0.0, metavar="MS",
+                   help="extra wait for each servo reply (slow adapters, busy hosts)")
+    p.add_argument("--ble-timeout", type=float, default=5.0, metavar="S",
+                   help="how long to listen for MetaWear boards (default 5 s)")
+    p.add_argument("--no-bluetooth", action="store_true", help="skip the Bluetooth scan")
 
 
 def _baud(text: str) -> int:
