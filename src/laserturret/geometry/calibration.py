@@ -266,8 +266,8 @@ def up_in_sensor(q_world_sensor: ArrayLike) -> FloatArray:
 
 
 def _angle(a: FloatArray, b: FloatArray) -> float:
-    c = float(np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b)))
-    return math.acos(min(1.0, max(-1.0, c)))
+    # atan2 of sine and cosine: acos loses half the digits near 0.
+    return math.atan2(float(np.linalg.norm(np.cross(a, b))), float(np.dot(a, b)))
 
 
 def check_mount(up_hanging_s: ArrayLike, up_forward_s: ArrayLike, mount_quat: ArrayLike,

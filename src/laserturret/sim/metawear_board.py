@@ -291,6 +291,7 @@ class MetaMotionR:
         bootloader: the board is in MetaBoot mode (only the DFU service).
         realtime: advance board time with the loop clock while linked.
         seed: for ``data_loss_probability``.
+        address, name, rssi_dbm: what a scan hears (:attr:`advertisement`).
     """
 
     def __init__(
