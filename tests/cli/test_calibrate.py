@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import io
+import json
 import math
 import shutil
 from pathlib import Path
@@ -115,6 +117,25 @@ def test_a_misplaced_mark_is_refused_and_nothing_written(tmp_path: Path,
     err = capsys.readouterr().err
     assert "fit refused: marks disagree: M4" in err
     assert cfg.read_text() == before
+
+
+def test_steering_commands_from_stdin(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                      capsys: pytest.CaptureFixture[str]) -> None:
+    with ThreadedSimServoBus(SimServoBus(MX64_P2, link=tmp_path / "dxl")) as bus:
+        cfg = _config(tmp_path, bus.path)
+        before = cfg.read_text()
+        steps = _steps_for(load_settings(cfg), MARKS[:4])
+        monkeypatch.setattr("sys.stdin", io.StringIO("\n".join(steps) + "\n"))
+        args = ["--config", str(cfg), "calibrate", "turret", "--dry-run", "--json"]
+        for x, y in MARKS[:4]:
+            args += ["--mark", f"{x},{y},tape{x}"]
+        assert main(args) == 0
+    out = capsys.readouterr().out
+    doc = json.loads(out[out.index("\n{") + 1:])
+    assert sorted(doc["residuals_m"]) == ["tape0.6", "tape1.2", "tape1.5", "tape2.0"]
+    assert doc["pan_offset_deg"] == pytest.approx(-TRUE_PAN_ZERO_DEG, abs=0.2)
+    assert doc["height_m"] == pytest.approx(TRUE_HEIGHT_M, abs=0.005)
+    assert doc["written"] is False and cfg.read_text() == before
 
 
 @pytest.mark.parametrize(("extra", "message"), [

@@ -327,7 +327,7 @@ async def _turret_session(args: argparse.Namespace, path: Path, settings: Settin
     bus = make_servo_bus(settings)
     try:
         await bus.start()
-    except (DeviceError, TimeoutError) as err:
+    except (DeviceError, OSError) as err:
         print(f"laserturret: servos: start failed: {err}", file=sys.stderr)
         return EXIT_NO_ANSWER
     try:
@@ -424,7 +424,7 @@ def _imu(args: argparse.Namespace) -> int:
         imu = make_imu(settings)
         try:
             await imu.start()
-        except (DeviceError, TimeoutError) as err:
+        except (DeviceError, OSError) as err:  # OSError: bleak without BlueZ/D-Bus
             print(f"laserturret: bracelet: start failed: {err}", file=sys.stderr)
             return EXIT_NO_ANSWER
         try:

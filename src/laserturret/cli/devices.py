@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import json
 from collections.abc import Awaitable, Callable
 from typing import Any
@@ -194,9 +195,14 @@ async def _run_one(name: str, device: ServoBus | MobileBase | Imu, what: str,
                    ) -> list[check.CheckResult]:
     try:
         await device.start()
-    except (DeviceError, TimeoutError) as err:
+    except (DeviceError, OSError) as err:
+        # OSError too: bleak lets one through when BlueZ or D-Bus is missing.
+        hint = ("" if isinstance(err, DeviceError | TimeoutError)
+                else " (the system refused: is the device node, BlueZ or D-Bus there?)")
+        with contextlib.suppress(DeviceError, OSError):
+            await device.close()  # whatever a half-done start left behind
         return [check.CheckResult(name, "start", False,
-                                  f"starting {what}: {type(err).__name__}: {err}")]
+                                  f"starting {what}: {type(err).__name__}: {err}{hint}")]
     try:
         return await run()
     finally:
