@@ -39,7 +39,7 @@ def test_an_invalid_edit_names_the_key_and_writes_nothing(tmp_path: Path, values
                                                           message: str) -> None:
     cfg = tmp_path / "c.toml"
     cfg.write_text(TEXT)
-    with pytest.raises(ConfigError, match=message) as exc:
+    with pytest.raises(ConfigError, match=message):
         update_file(cfg, values)
     assert cfg.read_text() == TEXT
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.toml"]
