@@ -115,8 +115,9 @@ async def test_scan_finds_the_simulated_kobuki(tmp_path: Path) -> None:
     sim = KobukiSim(link=tmp_path / "kobuki")
     await sim.start()
     try:
-        report = await scan(dataclasses.replace(FAST, extra_ports=(sim.path,)), None,
-                            comports=[])
+        # Listen long enough for a busy machine: the probe returns as soon as it hears one.
+        options = dataclasses.replace(FAST, extra_ports=(sim.path,), kobuki_listen_s=3.0)
+        report = await scan(options, None, comports=[])
     finally:
         await sim.close()
     (port,) = report.ports
