@@ -304,7 +304,11 @@ def _ping_all(port: Any, protocol: int, baud: int, ids: Sequence[int]) -> list[D
     ph = sdk.PacketHandler(1.0 if protocol == 1 else 2.0)
     found: list[DynamixelServo] = []
     if protocol == 2:
-        answers, _ = ph.broadcastPing(port)
+        answers, result = ph.broadcastPing(port)
+        if result not in (sdk.COMM_SUCCESS, sdk.COMM_RX_TIMEOUT):
+            # A reply cut short or garbled (two servos answering into line noise): the
+            # SDK drops the lot, so ask once more.
+            answers, result = ph.broadcastPing(port)
         for dxl_id, (model, firmware) in sorted(answers.items()):
             if dxl_id in ids:
                 found.append(_servo(dxl_id, model, firmware, 2, baud))
@@ -312,6 +316,8 @@ def _ping_all(port: Any, protocol: int, baud: int, ids: Sequence[int]) -> list[D
     # Protocol 1.0 has no answered broadcast ping: one ID at a time.
     for dxl_id in ids:
         model, result, _ = ph.ping(port, dxl_id)
+        if result == sdk.COMM_RX_CORRUPT:
+            model, result, _ = ph.ping(port, dxl_id)  # garbled, not silent: once more
         if result != sdk.COMM_SUCCESS:
             continue
         firmware, result, _ = ph.read1ByteTxRx(port, dxl_id, _firmware_address(model))
