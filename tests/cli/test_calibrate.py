@@ -153,6 +153,34 @@ def test_bad_input_exits_2(tmp_path: Path, extra: list[str], message: str,
     assert message in capsys.readouterr().err
 
 
+def test_marks_from_a_csv_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    marks = tmp_path / "marks.csv"
+    marks.write_text("# taped 2026-12-14\nname,x_m,y_m\n" + "".join(
+        f"tape{k},{x},{y}\n" for k, (x, y) in enumerate(MARKS[:3])))
+    with ThreadedSimServoBus(SimServoBus(MX64_P2, link=tmp_path / "dxl")) as bus:
+        cfg = _config(tmp_path, bus.path)
+        steps = _steps_for(load_settings(cfg), MARKS[:3])
+        assert main(["--config", str(cfg), "calibrate", "turret", "--marks", str(marks),
+                     "--dry-run", "--step", ";".join(steps)]) == 0
+    out = capsys.readouterr().out
+    assert "tape0: residual" in out and "tape2: residual" in out
+
+
+@pytest.mark.parametrize(("content", "message"), [
+    ("x,y\n1,2\n", "the first line must be 'name,x_m,y_m'"),
+    ("name,x_m,y_m\nA,1.0\n", "line 2: expected 3 columns"),
+    ("name,x_m,y_m\nA,1.0,0\nB,far,0\n", "line 3, column x_m: not a number: 'far'"),
+])
+def test_bad_marks_file_exits_2(tmp_path: Path, content: str, message: str,
+                                capsys: pytest.CaptureFixture[str]) -> None:
+    cfg, marks = tmp_path / "config.toml", tmp_path / "marks.csv"
+    shutil.copy(REPO / "config.toml", cfg)
+    marks.write_text(content)
+    assert main(["--config", str(cfg), "calibrate", "turret", "--marks", str(marks)]) == 2
+    err = capsys.readouterr().err
+    assert f"--marks {marks}" in err and message in err
+
+
 def test_calibrate_turret_needs_a_config_file(capsys: pytest.CaptureFixture[str],
                                               monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv("LASERTURRET_CONFIG", raising=False)

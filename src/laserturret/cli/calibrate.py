@@ -1,6 +1,7 @@
 """``laserturret calibrate turret|imu``: guided calibration on the real devices.
 
-``turret``: for each floor mark (``--mark X,Y`` in ``base_frame``, metres, or prompted)
+``turret``: for each floor mark (``--mark X,Y`` in ``base_frame``, metres; ``--marks`` a
+CSV file; or prompted)
 the turret aims with the current calibration, the user steers the dot onto the mark and
 confirms; then :func:`~laserturret.geometry.calibration.fit_turret` solves for the joint
 zero offsets, the height and (offset model) the beam offset, prints the residual of
@@ -84,6 +85,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                                        "height; write them into --config FILE")
     t.add_argument("--mark", action="append", default=[], metavar="X,Y[,NAME]",
                    help="a floor mark in base_frame (metres); at least 3 (else prompted)")
+    t.add_argument("--marks", metavar="FILE.csv",
+                   help="marks from a CSV file with the header name,x_m,y_m (kept for the "
+                        "next calibration), before any --mark")
     t.add_argument("--step", action="append", default=[], metavar="CMD",
                    help="scripted steering: 'pan DEG', 'tilt DEG', 'mark', 'abort' "
                         "(repeatable; ';' separates several)")
@@ -127,6 +131,37 @@ def parse_mark(text: str, number: int) -> Mark:
     if not (math.isfinite(x) and math.isfinite(y)):
         raise UsageError(f"--mark: not finite: {text!r}")
     return Mark(parts[2] if len(parts) == 3 and parts[2] else f"M{number}", x, y)
+
+
+def read_marks(path: Path) -> list[Mark]:
+    """Marks from a CSV file ``name,x_m,y_m``; raises :class:`UsageError` naming the file,
+    the line and the column."""
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except OSError as err:
+        raise UsageError(f"--marks {path}: cannot read: {err.strerror}") from err
+    rows = [line for line in lines if line.strip() and not line.lstrip().startswith("#")]
+    header = [c.strip() for c in rows[0].split(",")] if rows else []
+    if header != ["name", "x_m", "y_m"]:
+        raise UsageError(f"--marks {path}: the first line must be 'name,x_m,y_m'")
+    marks: list[Mark] = []
+    for number, line in enumerate(lines, start=1):
+        cells = [c.strip() for c in line.split(",")]
+        if not line.strip() or line.lstrip().startswith("#") or cells == header:
+            continue
+        if len(cells) != 3:
+            raise UsageError(f"--marks {path}: line {number}: expected 3 columns, got "
+                             f"{len(cells)}")
+        for column, cell in zip(header[1:], cells[1:], strict=True):
+            try:
+                ok = math.isfinite(float(cell))
+            except ValueError:
+                ok = False
+            if not ok:
+                raise UsageError(f"--marks {path}: line {number}, column {column}: "
+                                 f"not a number: {cell!r}")
+        marks.append(Mark(cells[0] or f"M{len(marks) + 1}", float(cells[1]), float(cells[2])))
+    return marks
 
 
 def parse_steps(items: list[str]) -> deque[str]:
@@ -296,7 +331,8 @@ def _turret(args: argparse.Namespace) -> int:
     try:
         path = _config_path(args)
         settings = load_settings(path)
-        marks = [parse_mark(m, k + 1) for k, m in enumerate(args.mark)]
+        marks = read_marks(Path(args.marks)) if args.marks else []
+        marks += [parse_mark(m, len(marks) + k + 1) for k, m in enumerate(args.mark)]
         steps = parse_steps(args.step)
         for s in steps:
             parse_command(s)  # refuse a bad script before anything moves
