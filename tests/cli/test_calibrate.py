@@ -247,3 +247,38 @@ def test_written_config_keeps_comments(tmp_path: Path) -> None:
     doc = tomlkit.parse(cfg.read_text())
     assert doc["turret"]["height_m"] == 0.4  # type: ignore[index]
     assert "# tilt axis above the floor" in cfg.read_text()
+
+
+def test_steering_with_keys_on_a_terminal(tmp_path: Path) -> None:
+    """The key loop on a real terminal (a pty as stdin): nudges that cancel, then Enter."""
+    import os
+    import subprocess
+    import sys
+
+    with ThreadedSimServoBus(SimServoBus(MX64_P2, link=tmp_path / "dxl")) as bus:
+        cfg = _config(tmp_path, bus.path)
+        master, slave = os.openpty()
+        args = [sys.executable, "-m", "laserturret", "--log-level", "warning", "--config",
+                str(cfg), "calibrate", "turret", "--dry-run", "--json"]
+        for x, y in MARKS[:3]:
+            args += ["--mark", f"{x},{y}"]
+        env = {**os.environ, "PYTHONPATH": str(REPO / "src")}
+        proc = subprocess.Popen(args, stdin=slave, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, env=env)
+        os.close(slave)
+        try:
+            # Typed ahead: cbreak mode reads them one key at a time as they come.
+            os.write(master, b"1a2dddddddddd3wws\n" + b"m" + b"\r")
+            out, err = proc.communicate(timeout=60)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.communicate()
+            os.close(master)
+    assert proc.returncode == 0, err
+    doc = json.loads(out[out.index("\n{") + 1:])
+    # Pan: 1 deg left, then ten times 0.1 deg right: back where it aimed; tilt: +0.01 deg
+    # net, below half a tick. The config fits itself: no offset, the configured height.
+    assert doc["written"] is False and len(doc["residuals_m"]) == 3
+    assert abs(doc["pan_offset_deg"]) < 0.05 and abs(doc["tilt_offset_deg"]) < 0.1
+    assert doc["height_m"] == pytest.approx(0.30, abs=0.005)

@@ -201,7 +201,7 @@ def _keys() -> Iterator[Command]:
     saved = termios.tcgetattr(fd)
     step = KEY_STEPS_DEG["2"]
     try:
-        tty.setcbreak(fd)
+        tty.setcbreak(fd, termios.TCSANOW)  # not TCSAFLUSH: keep keys typed ahead
         while True:
             key = sys.stdin.read(1)
             if key in KEY_STEPS_DEG:
