@@ -15,6 +15,7 @@ import tomlkit
 from laserturret.cli import calibrate as calibrate_cli
 from laserturret.cli import main
 from laserturret.cli.config_file import update_file
+from laserturret.cli.devices import make_turret
 from laserturret.config import Settings, load_settings
 from laserturret.devices.dynamixel.profiles import MX64_P2
 from laserturret.devices.imu import Imu
@@ -44,7 +45,7 @@ def _config(tmp_path: Path, port: str) -> Path:
 def _steps_for(settings: Settings, marks: tuple[tuple[float, float], ...],
                misplace: int | None = None) -> list[str]:
     """A user who watches the true dot: nudge from the configured aim onto each mark."""
-    believed = Turret.from_config(settings.turret)
+    believed = make_turret(settings)
     real = Turret(height_m=TRUE_HEIGHT_M, offset_m=0.075, max_range_m=7.0)
     s = settings.servos
     d_pan = s.pan.direction * (s.pan.zero_offset_deg - TRUE_PAN_ZERO_DEG)

@@ -40,7 +40,7 @@ import numpy as np
 
 from laserturret.cli import EXIT_FAILURE, EXIT_NO_ANSWER, EXIT_OK, EXIT_USAGE
 from laserturret.cli.config_file import update_file
-from laserturret.cli.devices import make_imu, make_servo_bus
+from laserturret.cli.devices import make_imu, make_servo_bus, make_turret
 from laserturret.config import ENV_CONFIG_FILE, Settings, load_settings
 from laserturret.devices.dynamixel.driver import JointCalibration
 from laserturret.devices.dynamixel.profiles import get_profile
@@ -57,7 +57,6 @@ from laserturret.geometry.calibration import (
     fit_turret,
     up_in_sensor,
 )
-from laserturret.geometry.turret import Turret
 
 #: Nudge sizes the keys 1, 2, 3 select (degrees); 0.1 deg is about 2 mm at 1 m.
 KEY_STEPS_DEG = {"1": 1.0, "2": 0.1, "3": 0.01}
@@ -268,7 +267,7 @@ async def aim_at_marks(bus: ServoBus, settings: Settings, marks: list[Mark],
         UsageError: the commands ran out before every mark was confirmed.
         Aborted: the user aborted.
     """
-    turret = Turret.from_config(settings.turret)
+    turret = make_turret(settings)
     profile = get_profile(settings.servos.profile)
     joints = {"pan": JointCalibration("pan", settings.servos.pan, profile),
               "tilt": JointCalibration("tilt", settings.servos.tilt, profile)}

@@ -12,6 +12,7 @@ import argparse
 import asyncio
 import contextlib
 import json
+import math
 from collections.abc import Awaitable, Callable
 from typing import Any
 
@@ -24,6 +25,8 @@ from laserturret.devices.metawear.transport import BleakBleScanner, BleScanner
 from laserturret.devices.mobile_base import MobileBase, create_mobile_base
 from laserturret.devices.servo_bus import ServoBus, create_servo_bus
 from laserturret.errors import DeviceError
+from laserturret.geometry.planes import Plane
+from laserturret.geometry.turret import JointLimits, Turret
 
 DEVICES = ("servos", "base", "imu")
 
@@ -188,6 +191,18 @@ def make_mobile_base(settings: Settings) -> MobileBase:
 def make_imu(settings: Settings) -> Imu:
     """The configured bracelet."""
     return create_imu(settings.imu)
+
+
+def make_turret(settings: Settings) -> Turret:
+    """The turret kinematics of ``[turret]`` (``coaxial`` ignores ``offset_m``)."""
+    t = settings.turret
+    return Turret(
+        height_m=t.height_m, offset_m=t.offset_m if t.model == "offset" else 0.0,
+        limits=JointLimits(math.radians(t.pan_min_deg), math.radians(t.pan_max_deg),
+                           math.radians(t.tilt_min_deg), math.radians(t.tilt_max_deg)),
+        max_range_m=t.max_range_m, servo=t.servo,
+        wall=Plane.make(t.wall.point_m, t.wall.normal),
+    )
 
 
 async def _run_one(name: str, device: ServoBus | MobileBase | Imu, what: str,
