@@ -182,6 +182,17 @@ def test_bad_marks_file_exits_2(tmp_path: Path, content: str, message: str,
     assert f"--marks {marks}" in err and message in err
 
 
+def test_abort_leaves_the_config_alone(tmp_path: Path,
+                                       capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = tmp_path / "config.toml"
+    shutil.copy(REPO / "config.toml", cfg)  # the simulated servos
+    before = cfg.read_text()
+    assert main(["--config", str(cfg), "calibrate", "turret", "--mark", "1,0", "--mark",
+                 "2,1", "--mark", "1,1", "--step", "mark; pan 2; abort"]) == 1
+    assert "aborted at mark M2; the config file is unchanged" in capsys.readouterr().err
+    assert cfg.read_text() == before
+
+
 def test_calibrate_turret_needs_a_config_file(capsys: pytest.CaptureFixture[str],
                                               monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.delenv("LASERTURRET_CONFIG", raising=False)

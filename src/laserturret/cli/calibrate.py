@@ -31,7 +31,7 @@ import termios
 import time
 import tty
 from collections import deque
-from collections.abc import Awaitable, Callable, Iterator
+from collections.abc import Awaitable, Callable, Generator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -194,7 +194,7 @@ def parse_command(text: str) -> Command:
     raise UsageError(f"--step: expected 'pan DEG', 'tilt DEG', 'mark' or 'abort', got {text!r}")
 
 
-def _keys() -> Iterator[Command]:
+def _keys() -> Generator[Command, None, None]:
     """Steering keys from the terminal (cbreak mode while reading)."""
     fd = sys.stdin.fileno()
     saved = termios.tcgetattr(fd)
@@ -203,33 +203,33 @@ def _keys() -> Iterator[Command]:
         tty.setcbreak(fd, termios.TCSANOW)  # not TCSAFLUSH: keep keys typed ahead
         while True:
             key = sys.stdin.read(1)
+            if key in ("", "q"):  # end of input counts as abort
+                yield "abort"
+                return
             if key in KEY_STEPS_DEG:
                 step = KEY_STEPS_DEG[key]
                 print(f"  step {step:g} deg", flush=True)
-            elif key in "ad":
+            elif key in ("a", "d"):
                 yield Nudge("pan", step if key == "a" else -step)
-            elif key in "ws":
+            elif key in ("w", "s"):
                 yield Nudge("tilt", step if key == "w" else -step)
             elif key in ("\n", "\r", "m"):
                 yield "mark"
-            elif key in ("q", ""):
-                yield "abort"
     finally:
         termios.tcsetattr(fd, termios.TCSADRAIN, saved)
 
 
-def _lines() -> Iterator[Command]:
+def _lines() -> Generator[Command, None, None]:
     for line in sys.stdin:
         if line.strip():
             yield parse_command(line.strip())
 
 
-def command_source(steps: deque[str]) -> Callable[[], Command | None]:
-    """Next command: ``--step`` if given, else keys on a terminal, else stdin lines."""
+def command_source(steps: deque[str]) -> Generator[Command, None, None]:
+    """The commands: ``--step`` if given, else keys on a terminal, else stdin lines."""
     if steps:
-        return lambda: parse_command(steps.popleft()) if steps else None
-    source = _keys() if sys.stdin.isatty() else _lines()
-    return lambda: next(source, None)
+        return (parse_command(s) for s in steps)
+    return _keys() if sys.stdin.isatty() else _lines()
 
 
 def prompt_marks() -> list[Mark]:
@@ -357,7 +357,9 @@ async def _turret_session(args: argparse.Namespace, path: Path, settings: Settin
 
     async def next_command() -> Command | None:
         # Keys and stdin lines block: read them off the loop.
-        return source() if scripted else await asyncio.to_thread(source)
+        if scripted:
+            return next(source, None)
+        return await asyncio.to_thread(next, source, None)
 
     bus = make_servo_bus(settings)
     try:
@@ -371,6 +373,7 @@ async def _turret_session(args: argparse.Namespace, path: Path, settings: Settin
         print(f"laserturret: {err}", file=sys.stderr)
         return EXIT_NO_ANSWER
     finally:
+        source.close()  # the terminal leaves cbreak mode
         await bus.close()
     t = settings.turret
     fit_offset = t.model == "offset" and args.fit_offset

@@ -18,7 +18,7 @@ import contextlib
 import os
 import time
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import StrEnum
 from typing import Any
 
@@ -183,7 +183,7 @@ class ScanOptions:
     kobuki_listen_s: float = KOBUKI_LISTEN_S
     kobuki_answer_s: float = KOBUKI_ANSWER_S
     ble_timeout_s: float = 5.0
-    extra_ports: tuple[str, ...] = field(default_factory=tuple)
+    extra_ports: tuple[str, ...] = ()
 
 
 # --- serial ports ------------------------------------------------------------------------
