@@ -160,3 +160,13 @@ def test_advertisement_recognises_metawear() -> None:
     assert Advertisement("a", None, -40, (METAWEAR_SERVICE,)).is_metawear
     assert Advertisement("a", "MetaWear", None, ()).is_metawear
     assert not Advertisement("a", "Phone", -40, ()).is_metawear
+
+
+def test_a_given_link_to_a_usb_port_keeps_its_identity(tmp_path: Path) -> None:
+    with Pty() as pty:
+        link = tmp_path / "dynamixel"
+        link.symlink_to(pty.slave_name)
+        (port,) = serial_ports([str(link)], comports=[
+            _info(pty.slave_name, 0x0403, 0x6014, "FT4T", "U2D2")])
+    assert (port.path, port.kind, port.adapter) == (str(link), PortKind.DYNAMIXEL_ADAPTER,
+                                                    "ROBOTIS U2D2")

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import os
 import time
 from collections.abc import Iterable, Sequence
@@ -222,15 +223,11 @@ def serial_ports(extra: Iterable[str] = (), comports: Iterable[Any] | None = Non
         real = os.path.realpath(path)
         same = [p for p in found if p.device == real]
         if same:
-            found[found.index(same[0])] = _replace_path(same[0], path)
+            # The name given (a udev link, say) replaces the kernel's.
+            found[found.index(same[0])] = dataclasses.replace(same[0], path=path)
         elif all(p.path != path for p in found):
             found.append(SerialPort(path, real, PortKind.GIVEN))
     return found
-
-
-def _replace_path(port: SerialPort, path: str) -> SerialPort:
-    return SerialPort(path, port.device, port.kind, port.adapter, port.vid, port.pid,
-                      port.serial_number, port.description, port.manufacturer)
 
 
 # --- Dynamixel ---------------------------------------------------------------------------
