@@ -25,7 +25,7 @@ EXIT_USAGE = 2
 EXIT_NO_ANSWER = 3
 
 COMMAND_MODULES: tuple[str, ...] = (
-    "run", "turret", "point", "relloc", "sim", "config_cmd", "report",
+    "run", "turret", "point", "relloc", "sim", "config_cmd", "report", "devices", "calibrate",
 )
 
 
