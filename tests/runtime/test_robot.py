@@ -16,6 +16,7 @@ import pytest
 from laserturret.config import Settings
 from laserturret.devices.imu import LinkState
 from laserturret.devices.kobuki.codec import BaseControl
+from laserturret.geometry.frames import Pose4
 from laserturret.runtime.compose import build_devices, build_models
 from laserturret.runtime.robot import STALL_RECOVERY_TICKS, DemoAborted, Robot
 from laserturret.runtime.safety import BaseStop, BeamRefusal
@@ -156,3 +157,18 @@ async def test_a_cliff_aborts_the_drive(robot: Robot) -> None:
         await _drive(robot, (0.0, -1.5))  # the drop at y = -0.4 .. -0.7
     assert robot.devices.base.safety.latched
     assert robot.devices.base.safety.cliff or robot.devices.base.safety.wheel_drop
+
+
+async def test_an_estimate_expires_when_configured() -> None:
+    settings = Settings(runtime={"relloc_expiry_s": 0.5})
+    now = [10_000_000_000]
+    r = Robot(build_devices(settings), build_models(settings), clock_ns=lambda: now[0])
+    r.frames.set_relloc(Pose4(2.0, 0.0, 0.0, 0.0), now[0])
+    r.laser_target = Target.at(Frame.HUMAN, (1.0, 0.0, 0.0))
+    now[0] += 400_000_000
+    r.step(tick(0))  # devices not started: the tick still runs, safely
+    assert r.frames.odom_in_human is not None
+    now[0] += 200_000_000
+    r.step(tick(1))
+    assert r.frames.odom_in_human is None
+    assert r.beam.refused is not None and r.beam.refused.reason is BeamRefusal.LINK_DOWN

@@ -95,6 +95,11 @@ async def _status_line(daemon: Daemon, interval_s: float) -> None:
             parts.append("beam on ")
         else:
             parts.append("beam off")
+        if robot.relloc_progress is not None:
+            done, total = robot.relloc_progress
+            parts.append(f"relloc {done}/{total}")
+        elif robot.last_relloc is not None:
+            parts.append(f"residual {robot.last_relloc.residual_deg:4.1f} deg")
         holds = ",".join(h.value for h in robot.holds)
         if holds:
             parts.append(f"held: {holds}")

@@ -206,6 +206,10 @@ class Robot:
         self._started: list[str] = []
         #: Where the base is being sent (``odom``), while it drives.
         self.goal_odom: tuple[float, float] | None = None
+        #: ``(dots drawn, dots in the shape)`` while a relloc runs.
+        self.relloc_progress: tuple[int, int] | None = None
+        #: The latest relloc solve (accepted or not).
+        self.last_relloc: RellocResult | None = None
 
     # --- life cycle -----------------------------------------------------------------
 
@@ -296,6 +300,7 @@ class Robot:
         odo = self.devices.base.odometry
         if odo is not None:
             self.frames.set_odometry(odo.pose)
+        self._check_expiry(now_ns)
         self._check_devices()
         self._update_pointing(now_ns)
         for hook in list(self._hooks):
@@ -314,6 +319,13 @@ class Robot:
             self._good_ticks += 1
             if self._good_ticks >= STALL_RECOVERY_TICKS:
                 self.release(BaseStop.LOOP_STALLED)
+
+    def _check_expiry(self, now_ns: int) -> None:
+        expiry_s = self.models.runtime.relloc_expiry_s
+        stamp = self.frames.estimate_stamp_ns
+        if expiry_s > 0.0 and stamp is not None and (now_ns - stamp) / NS_PER_S > expiry_s:
+            self.frames.clear_relloc()
+            _LOG.warning("relloc estimate expired", after_s=expiry_s)
 
     def _check_devices(self) -> None:
         d = self.devices
@@ -474,6 +486,7 @@ class Robot:
             if not first:
                 first.append(tick.index)
             i = tick.index - first[0]  # a skipped tick skips its point: timing is kept
+            self.relloc_progress = (min(i, n), n)
             if i >= end:
                 self.laser_target = None
                 if not done.done():
@@ -503,6 +516,7 @@ class Robot:
             remove()
             self._dot_listeners.remove(on_dot)
             self.laser_target = None
+            self.relloc_progress = None
             collector.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await collector
@@ -512,6 +526,7 @@ class Robot:
                                     settings=self.models.solver, fix_z_m=0.0, dot_path=dot_path)
         if result.accepted and result.pose is not None:
             self.frames.set_relloc(result.pose, self.clock_ns())
+        self.last_relloc = result
         for observer in self.observers:
             observer.on_relloc(pairs, result, self.clock_ns())
         _LOG.info("relloc", accepted=result.accepted, reason=result.reason.value,
