@@ -18,7 +18,13 @@ The go-to-goal streams are synthetic, at their real rates: IMU, ray + dot (point
 scene dot and ray, laser target), joint command, Kobuki feedback and odometry, velocity
 command and transforms at 50 Hz; servo read-backs 2 Hz per joint; robot, user and planned
 path 1 Hz; a state change every 10 s. The run is paced in real time on absolute 20 ms
-deadlines, like the daemon's ticker (the lead will point this at the real daemon).
+deadlines, like the daemon's ticker.
+
+``--daemon`` measures the real thing instead: a whole simulated ``laserturret run
+go-to-goal`` with ``--record``: ``record_stall_p99_us`` is then the p99 over ticks of
+the time the recorder's per-tick observer held the tick (against 0 without recording),
+``mb_per_min`` the file's size per minute of the run and ``messages_per_s`` the messages
+written per second of it, with the tick's own lateness with and without recording.
 """
 
 from __future__ import annotations
@@ -126,10 +132,57 @@ def _throughput(directory: Path) -> float:
     return rec.stats().written / elapsed
 
 
+def _daemon_run(path: Path | None) -> dict[str, float]:
+    import asyncio
+
+    from laserturret.config import Settings
+    from laserturret.log import configure_logging
+    from laserturret.runtime.daemon import Daemon, RunOptions
+    from laserturret.runtime.loop import run
+
+    configure_logging("json", "error")
+    daemon = Daemon(Settings(), RunOptions("go-to-goal", seed=3,
+                                           record=None if path is None else str(path)))
+    t0 = time.perf_counter()
+    report = run(daemon.run(asyncio.Event()))
+    seconds = time.perf_counter() - t0
+    lateness = daemon.robot.ticker.lateness_ns()
+    out = {"seconds": seconds, "success": float(report.success),
+           "tick_lateness_p99_us": float(np.percentile(lateness, 99)) / 1e3}
+    if daemon.recorder is not None and daemon.sink is not None:
+        cost = list(daemon.recorder.tick_cost_ns)
+        out.update(stall_p99_us=_p99_us(cost), written=float(daemon.sink.stats().written),
+                   dropped=float(daemon.sink.stats().dropped))
+    return out
+
+
+def _daemon_main() -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "go_to_goal.mcap"
+        without = _daemon_run(None)
+        with_rec = _daemon_run(path)
+        size_mb = path.stat().st_size / 1e6
+    print(json.dumps({
+        "messages_per_s": round(with_rec["written"] / with_rec["seconds"]),
+        "record_stall_p99_us": with_rec["stall_p99_us"],
+        "mb_per_min": round(size_mb / with_rec["seconds"] * 60.0, 3),
+        "tick_lateness_p99_us_without": round(without["tick_lateness_p99_us"], 1),
+        "tick_lateness_p99_us_with": round(with_rec["tick_lateness_p99_us"], 1),
+        "dropped": with_rec["dropped"],
+        "runs_succeeded": without["success"] + with_rec["success"],
+        "seconds": round(with_rec["seconds"], 1),
+    }))
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0] if __doc__ else None)
     parser.add_argument("--seconds", type=float, default=30.0, help="paced run length (s)")
+    parser.add_argument("--daemon", action="store_true",
+                        help="measure a real simulated go-to-goal instead of synthetic streams")
     args = parser.parse_args(argv)
+    if args.daemon:
+        _daemon_main()
+        return
     with tempfile.TemporaryDirectory() as tmp:
         directory = Path(tmp)
         without = _paced(args.seconds, None)

@@ -10,6 +10,8 @@ odometry, frames) go every tick and the scene entities, base feedback and truth 
 
 from __future__ import annotations
 
+import time
+from collections import deque
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -27,6 +29,8 @@ if TYPE_CHECKING:
 
 #: Scene entities, base feedback and truth every this many ticks (10 Hz at 50 Hz).
 SCENE_EVERY = 5
+#: Per-tick costs kept: 5 min at 50 Hz.
+COST_WINDOW = 15_000
 
 
 class RunRecorder:
@@ -41,11 +45,18 @@ class RunRecorder:
         self._ticks = 0
         self._last_sample: int | None = None
         self._last_health: dict[str, int] = {}
+        #: How long each ``on_tick`` held the tick (perf_counter ns): what recording costs.
+        self.tick_cost_ns: deque[int] = deque(maxlen=COST_WINDOW)
 
     # --- observer hooks (called by the robot) ------------------------------------
 
     def on_tick(self, now_ns: int) -> None:
         """After a tick: the streams of this tick."""
+        t0 = time.perf_counter_ns()
+        self._log_tick(now_ns)
+        self.tick_cost_ns.append(time.perf_counter_ns() - t0)
+
+    def _log_tick(self, now_ns: int) -> None:
         r, log = self.robot, self.sink.log
         self._ticks += 1
         sample = r.devices.imu.latest()
