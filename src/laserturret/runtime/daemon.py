@@ -298,6 +298,9 @@ class Daemon:
         if outcome is None:
             return fig
         r = outcome.relloc
+        if self.options.demo == "draw":
+            fig.update(outcome.figures)
+            return fig
         fig.update({
             "relloc_accepted": None if r is None else r.accepted,
             "relloc_attempts": outcome.relloc_attempts,
