@@ -24,6 +24,16 @@ def uvloop_process_state() -> None:
     run(asyncio.sleep(0), "uvloop")
 
 
+@pytest.fixture(scope="session", autouse=True)
+def foxglove_runtime() -> None:
+    """The foxglove-sdk starts one process-wide async runtime (an epoll, an eventfd, a
+    socket pair) with its first server and keeps it for the life of the process: make it
+    before any per-test leak snapshot is taken (the recorder and the live view use it)."""
+    import foxglove
+
+    foxglove.start_server(host="127.0.0.1", port=0, context=foxglove.Context()).stop()
+
+
 def _open_fds() -> set[str]:
     return set(os.listdir("/proc/self/fd"))
 

@@ -171,6 +171,7 @@ async def _unplug_kobuki(d: Daemon) -> None:
 
 
 @pytest.mark.parametrize(("phase", "fault", "hold"), [
+    ("wait_button", _unplug_kobuki, "device lost"),
     ("relloc", _unplug_servos, None),
     ("wait_goal_point", _drop_imu, "imu link lost"),
     ("moving", _drop_imu, "imu link lost"),
@@ -201,3 +202,36 @@ async def test_the_simulated_world_is_seeded() -> None:
     assert a.plan == b.plan and a.scene.person_pose == b.scene.person_pose
     assert a.plan != c.plan
     assert math.dist(a.plan.goal_world, (0.0, 0.0)) >= 1.0
+
+
+async def test_the_live_view_shows_a_running_demo() -> None:
+    import json
+
+    import websockets
+
+    from laserturret.record import LiveServer
+    from laserturret.record import channels as ch
+
+    daemon = Daemon(fast_settings(record={"live_port": 0}),
+                    RunOptions("draw", seed=1, loops=3, live=True))
+    got: dict[str, Any] = {}
+
+    async def watch(d: Daemon, stop: asyncio.Event) -> None:
+        assert isinstance(d.sink, LiveServer) and d.sink.url is not None
+        async with websockets.connect(d.sink.url,
+                                      subprotocols=["foxglove.websocket.v1",
+                                                    "foxglove.sdk.v1"]) as ws:
+            advertised: set[str] = set()
+            async with asyncio.timeout(30.0):
+                while not {ch.DOT, ch.TRANSFORMS, ch.STATE, ch.LASER_TARGET} <= advertised:
+                    frame = await ws.recv()
+                    if isinstance(frame, str):
+                        msg = json.loads(frame)
+                        if msg["op"] == "advertise":
+                            advertised |= {c["topic"] for c in msg["channels"]}
+            got["advertised"] = advertised
+
+    report = await run_daemon(daemon, when=lambda t: t.new == "drawing", then=watch)
+    assert report.success
+    assert {ch.DOT, ch.RAY, ch.ROBOT, ch.USER, ch.RELLOC_ESTIMATE, ch.PLANNED_PATH,
+            ch.STATE, ch.TRANSFORMS} <= got["advertised"]
