@@ -252,10 +252,10 @@ class Robot:
                                       self.clock_ns())
             turret_parked = result.accepted
         await self.feedback.close()
-        laser_off = not d.laser.is_on or not d.laser.switchable
         await self._close_devices()
         self.notifier.close()
-        return ShutdownReport(base_stopped, laser_off or not d.laser.is_on, turret_parked)
+        # An always-on diode (backend ``none``) is never reported off: it is parked instead.
+        return ShutdownReport(base_stopped, not d.laser.is_on, turret_parked)
 
     async def _close_devices(self) -> None:
         closers = {"laser": self.devices.laser.close, "imu": self.devices.imu.close,
