@@ -235,3 +235,16 @@ async def test_the_live_view_shows_a_running_demo() -> None:
     assert report.success
     assert {ch.DOT, ch.RAY, ch.ROBOT, ch.USER, ch.RELLOC_ESTIMATE, ch.PLANNED_PATH,
             ch.STATE, ch.TRANSFORMS} <= got["advertised"]
+
+
+async def test_a_rejected_relloc_is_announced_retried_and_never_used() -> None:
+    # A residual threshold no person meets: every estimate is rejected.
+    settings = fast_settings(relloc={"threshold_deg": 0.01}, runtime={"relloc_attempts": 2})
+    daemon = Daemon(settings, RunOptions("go-to-goal", seed=3))
+    report = await run_daemon(daemon)
+    d = report.as_dict()
+    assert not report.success and "relloc rejected 2 times" in report.reason
+    assert d["cues"].count("relloc_rejected") == 2 and "relloc_done" not in d["cues"]
+    assert d["states"] == ["wait_button", "relloc", "wait_button", "relloc"]
+    assert daemon.robot.frames.odom_in_human is None  # never installed
+    assert_safe(report, daemon)
