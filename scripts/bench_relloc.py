@@ -8,14 +8,14 @@ fraction of runs accepted.
 
 Position error is the horizontal distance between the true and the estimated turret
 position in the human frame (the translation of ``base_frame`` in
-``human_footprint``). The baseline is the published method, reimplemented here: the
-plain mean-angle cost (eq. 1.20), ``scipy.optimize.minimize`` with its defaults
-(BFGS, finite-difference gradients) from the zero pose, accepted when the residual is
-below 10 degrees. "ours" is ``solve_relloc`` with the default config and tz held at
-0, as deployed (``base_frame`` and ``human_footprint`` both have their origin on the
-floor); ``ours_free_z`` estimates tz too, so it gets exactly the baseline's
-information. Every method sees the same pairs; the runs interleave the methods so
-machine load hits them alike.
+``human_footprint``). The baseline is the published method
+(``laserturret.relloc.baseline``): the plain mean-angle cost (eq. 1.20),
+``scipy.optimize.minimize`` with its defaults (BFGS, finite-difference gradients) from
+the zero pose, accepted when the residual is below 10 degrees. "ours" is
+``solve_relloc`` with the default config and tz held at 0, as deployed (``base_frame``
+and ``human_footprint`` both have their origin on the floor); ``ours_free_z``
+estimates tz too, so it gets exactly the baseline's information. Every method sees
+the same pairs; the runs interleave the methods so machine load hits them alike.
 """
 
 from __future__ import annotations
@@ -26,13 +26,12 @@ import json
 import math
 import os
 import platform
-import time
 
 import numpy as np
-from scipy.optimize import minimize
 
 from laserturret.config.relloc import RellocConfig
 from laserturret.geometry.frames import wrap_angle
+from laserturret.relloc.baseline import PUBLISHED_THRESHOLD_DEG, solve_published
 from laserturret.relloc.participant import ParticipantParams, SimulatedRun, simulate_run
 from laserturret.relloc.solver import solve_relloc
 from laserturret.runtime.compose import build_solver_settings
@@ -41,25 +40,12 @@ from laserturret.runtime.compose import build_solver_settings
 SETTINGS = build_solver_settings(RellocConfig())
 
 CONDITIONS = ((0.0, 2.0, 0.0), (0.25, 2.0, 0.0), (0.25, 4.0, 0.05))
-BASELINE_THRESHOLD_DEG = 10.0
 
 
 def baseline(run: SimulatedRun) -> tuple[np.ndarray, float, float]:
     """The published solve: pose [tx, ty, tz, yaw], residual (deg), time (ms)."""
-    o, d, p = run.pairs.origins, run.pairs.directions, run.pairs.dots
-    dn = d / np.linalg.norm(d, axis=1, keepdims=True)
-
-    def mean_angle(x: np.ndarray) -> float:
-        c, s = math.cos(x[3]), math.sin(x[3])
-        q = np.column_stack((c * p[:, 0] - s * p[:, 1] + x[0], s * p[:, 0] + c * p[:, 1] + x[1],
-                             p[:, 2] + x[2])) - o
-        cos = np.einsum("ij,ij->i", q, dn) / np.linalg.norm(q, axis=1)
-        return float(np.arccos(np.clip(cos, -1.0, 1.0)).mean())
-
-    start = time.perf_counter_ns()
-    res = minimize(mean_angle, np.zeros(4))
-    ms = (time.perf_counter_ns() - start) / 1e6
-    return np.asarray(res.x), math.degrees(float(res.fun)), ms
+    res = solve_published(run.pairs.origins, run.pairs.directions, run.pairs.dots)
+    return res.pose.as_array(), res.residual_deg, res.solve_ms
 
 
 def summary(
@@ -114,7 +100,7 @@ def main() -> None:
             rows["baseline"][0].append(math.hypot(x[0] - truth.tx, x[1] - truth.ty))
             rows["baseline"][1].append(abs(math.degrees(wrap_angle(float(x[3]) - truth.yaw))))
             rows["baseline"][2].append(ms)
-            rows["baseline"][3].append(resid < BASELINE_THRESHOLD_DEG)
+            rows["baseline"][3].append(resid < PUBLISHED_THRESHOLD_DEG)
         entry: dict[str, object] = {"lag_s": lag, "noise_deg": noise, "glances": glances}
         for key, vals in rows.items():
             entry[key] = summary(*vals)

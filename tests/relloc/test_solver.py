@@ -162,8 +162,8 @@ def test_a_lag_chosen_by_the_residual_alone_overfits_the_f_test_keeps_zero(
             for seed in range(12)]
     tested = [solve_run(run) for run in runs]
     monkeypatch.setattr(  # keep the lag whenever it lowers the mean angle at all
-        solver_module, "_lag_significant",
-        lambda fit0, fit1, n, cfg: float(fit1.angles.mean()) < float(fit0.angles.mean()),
+        solver_module, "_significant",
+        lambda fit0, fit1, alpha, eff: float(fit1.angles.mean()) < float(fit0.angles.mean()),
     )
     greedy = [solve_run(run) for run in runs]
     assert sum(r.lag_s != 0.0 for r in greedy) >= 10

@@ -21,6 +21,7 @@ import numpy as np
 
 from laserturret.cli import EXIT_NO_ANSWER, EXIT_OK, EXIT_USAGE
 from laserturret.cli.relloc_demo import register_demo
+from laserturret.cli.relloc_evaluate import register_evaluate
 from laserturret.config import load_settings
 from laserturret.relloc.participant import ParticipantParams, simulate_run
 from laserturret.relloc.solver import RellocResult, solve_relloc
@@ -53,6 +54,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                      help="fraction of the time spent glancing away (default 0)")
     sim.set_defaults(func=_simulate)
     register_demo(cmds)
+    register_evaluate(cmds)
 
 
 def read_pairs(path: str) -> tuple[np.ndarray[Any, np.dtype[np.float64]], int]:

@@ -45,8 +45,10 @@ from laserturret.geometry.frames import Pose4, wrap_angle
 
 FloatArray = NDArray[np.float64]
 
-# Parameter layout of the full vector; a mask selects the free ones.
-_TX, _TY, _TZ, _YAW, _LAG = range(5)
+# Parameter layout of the full vector; a mask selects the free ones. _PITCH is the
+# person's vertical pointing offset: every ray is raised by it (radians).
+_TX, _TY, _TZ, _YAW, _LAG, _PITCH = range(6)
+_N_PARAMS = 6
 
 # LM damping: start small (the grid start is near the optimum); grow fast on a failed
 # step, shrink on success; give up when the damping makes steps vanish.
@@ -95,6 +97,8 @@ class SolverSettings:
     lag_max_s: float
     lag_alpha: float
     lag_effective_fraction: float
+    pitch_offset_max_deg: float
+    pitch_offset_sigma_deg: float
 
 
 @dataclass(frozen=True, slots=True)
@@ -123,6 +127,7 @@ class RellocResult:
     span_deg: float
     solve_ms: float
     iterations: int
+    pitch_offset_rad: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -207,9 +212,14 @@ class _Problem:
         self.loss = loss
         self.scale2 = scale_rad * scale_rad
         self.n = len(origins)
-        # A fixed orthonormal tangent basis (u1, u2) of every ray direction.
-        helper = np.where(np.abs(directions[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
-        u1 = np.cross(directions, helper)
+        # Weight of the prior on the pitch offset, in cost units per radian^2 (0: none).
+        self.pitch_prior = 0.0
+        # A fixed orthonormal tangent basis of every ray direction: u1 horizontal (to
+        # the left of the ray), u2 = d x u1 upward, so raising a ray by the pitch offset
+        # is a rotation in the (d, u2) plane. A near-vertical ray takes any u1.
+        vertical = np.abs(directions[:, 2:3]) > 0.999
+        helper = np.where(vertical, [[1.0, 0.0, 0.0]], [[0.0, 0.0, 1.0]])
+        u1 = np.cross(helper, directions)
         u1 /= np.linalg.norm(u1, axis=1, keepdims=True)
         u2 = np.cross(directions, u1)
         self._u1 = tuple(np.ascontiguousarray(u1[:, i]) for i in range(3))
@@ -217,6 +227,18 @@ class _Problem:
         self._d = tuple(np.ascontiguousarray(directions[:, i]) for i in range(3))
         self._o = tuple(np.ascontiguousarray(origins[:, i]) for i in range(3))
         self._p = tuple(np.ascontiguousarray(dots[:, i]) for i in range(3))
+
+    def _basis(
+        self, x: FloatArray
+    ) -> tuple[tuple[FloatArray, ...], tuple[FloatArray, ...], tuple[FloatArray, ...]]:
+        """``(u1, u2, d)`` of every ray raised by the pitch offset ``x[_PITCH]``."""
+        delta = float(x[_PITCH])
+        if delta == 0.0:
+            return self._u1, self._u2, self._d
+        c, s = math.cos(delta), math.sin(delta)
+        d = tuple(c * di + s * ui for di, ui in zip(self._d, self._u2, strict=True))
+        u2 = tuple(c * ui - s * di for di, ui in zip(self._d, self._u2, strict=True))
+        return self._u1, u2, d
 
     def _components(
         self, x: FloatArray, lag_free: bool
@@ -240,17 +262,26 @@ class _Problem:
     def angles(self, x: FloatArray, lag_free: bool) -> FloatArray:
         """The per-pair angle (radians) between each ray and the ray to its dot."""
         _, _, qx, qy, qz = self._components(x, lag_free)
-        (u1x, u1y, u1z), (u2x, u2y, u2z), (dx, dy, dz) = self._u1, self._u2, self._d
+        (u1x, u1y, u1z), (u2x, u2y, u2z), (dx, dy, dz) = self._basis(x)
         a = u1x * qx + u1y * qy + u1z * qz
         b = u2x * qx + u2y * qy + u2z * qz
         c = dx * qx + dy * qy + dz * qz
         return np.asarray(np.arctan2(np.hypot(a, b), c))
 
+    def tangent_errors(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The signed per-pair error ``(N,)`` across (``u1``, horizontal) and along
+        (``u2``, upward) each ray: the unit vector to the dot in the ray's tangent plane."""
+        _, _, qx, qy, qz = self._components(x, x[_LAG] != 0.0)
+        (u1x, u1y, u1z), (u2x, u2y, u2z), _ = self._basis(x)
+        r = 1.0 / np.sqrt(qx * qx + qy * qy + qz * qz)
+        return ((u1x * qx + u1y * qy + u1z * qz) * r, (u2x * qx + u2y * qy + u2z * qz) * r)
+
     def cost(self, x: FloatArray, lag_free: bool) -> float:
         """Half the robust cost, ``scale^2 / 2 * sum rho((angle/scale)^2)``."""
         th = self.angles(x, lag_free)
         rho, _ = _loss_weights(self.loss, th * th / self.scale2)
-        return 0.5 * self.scale2 * float(rho.sum())
+        prior = 0.5 * self.pitch_prior * float(x[_PITCH]) ** 2
+        return 0.5 * self.scale2 * float(rho.sum()) + prior
 
     def linearize(
         self, x: FloatArray, free: list[int]
@@ -262,7 +293,7 @@ class _Problem:
         order and, unlike the angle, smooth at zero.
         """
         p, v, qx, qy, qz = self._components(x, _LAG in free)
-        (u1x, u1y, u1z), (u2x, u2y, u2z), (dx, dy, dz) = self._u1, self._u2, self._d
+        (u1x, u1y, u1z), (u2x, u2y, u2z), (dx, dy, dz) = self._basis(x)
         r = 1.0 / np.sqrt(qx * qx + qy * qy + qz * qz)
         qhx, qhy, qhz = qx * r, qy * r, qz * r
         a = u1x * qhx + u1y * qhy + u1z * qhz
@@ -296,13 +327,24 @@ class _Problem:
                 jac[:n, col] = jq[0][0] * lx + jq[0][1] * ly - jq[0][2] * v[2]
                 jac[n:, col] = jq[1][0] * lx + jq[1][1] * ly - jq[1][2] * v[2]
                 g[col] = float((gq[0] * lx + gq[1] * ly - gq[2] * v[2]).sum())
+            elif j == _PITCH:
+                # Raising the ray turns (d, u2) in their plane: d(a, b)/d(delta) = (0, -c),
+                # and the angle changes by -b/sin per radian.
+                jac[:n, col] = 0.0
+                jac[n:, col] = -c
+                g[col] = float((-(w * k) * b).sum()) + self.pitch_prior * float(x[_PITCH])
             else:
                 jac[:n, col] = jq[0][j]
                 jac[n:, col] = jq[1][j]
                 g[col] = float(gq[j].sum())
         w2 = np.concatenate((w, w))
         h = (jac * w2[:, None]).T @ jac
-        return 0.5 * self.scale2 * float(rho.sum()), g, h, th, w
+        cost = 0.5 * self.scale2 * float(rho.sum())
+        if _PITCH in free:
+            col = free.index(_PITCH)
+            h[col, col] += self.pitch_prior
+            cost += 0.5 * self.pitch_prior * float(x[_PITCH]) ** 2
+        return cost, g, h, th, w
 
     def q_vectors(self, x: FloatArray) -> FloatArray:
         """``(N, 3)`` vectors from each ray origin to its transformed dot."""
@@ -330,6 +372,7 @@ def _levenberg_marquardt(
     lag_bounds: tuple[float, float],
     max_iterations: int,
     resume: _Fit | None = None,
+    pitch_max_rad: float = 0.0,
 ) -> _Fit:
     """Minimise the robust cost over the ``free`` parameters from ``x0`` (or ``resume``)."""
     if resume is not None:
@@ -353,6 +396,8 @@ def _levenberg_marquardt(
         xn[free] += step
         if _LAG in free:
             xn[_LAG] = min(max(xn[_LAG], lag_bounds[0]), lag_bounds[1])
+        if _PITCH in free:
+            xn[_PITCH] = min(max(xn[_PITCH], -pitch_max_rad), pitch_max_rad)
         trial = prob.linearize(xn, free)
         if trial[0] < cost:
             moved = float(np.max(np.abs(xn - x)))
@@ -409,7 +454,7 @@ def _grid_starts(
     order = local[np.argsort(score[local])]
     rest = np.setdiff1d(np.argsort(score), order, assume_unique=True)
     chosen = np.concatenate((order, rest))[:starts]
-    return [np.array([t[k, 0], t[k, 1], t[k, 2], yaws[k], 0.0]) for k in chosen]
+    return [np.array([t[k, 0], t[k, 1], t[k, 2], yaws[k], 0.0, 0.0]) for k in chosen]
 
 
 def _clean(
@@ -518,15 +563,32 @@ def solve_relloc(
     lead = min(probes, key=lambda f: f.cost)
     best = _levenberg_marquardt(prob, lead.x, base_free, bounds, cfg.max_iterations, lead)
     iterations = sum(f.iterations for f in probes) + best.iterations - lead.iterations
+    # How many error components are independent: the configured fraction, or fewer if
+    # the residual of the plain fit is correlated over a longer time (a real arm).
+    tau = _correlation_time(prob, best, t)
+    eff = min(cfg.lag_effective_fraction, 1.0 / tau)
+    pitch_max = math.radians(cfg.pitch_offset_max_deg)
+    if pitch_max > 0.0:
+        # A person's vertical offset is a prior N(0, sigma): in the cost's units (squared
+        # angles of tau-correlated errors of variance s2) its weight is s2 tau / sigma^2.
+        w = best.weights
+        s2 = float((w * best.angles**2).sum()) / max(2.0 * float(w.sum()), 1e-300)
+        prob.pitch_prior = s2 * tau / math.radians(cfg.pitch_offset_sigma_deg) ** 2
+        best = _levenberg_marquardt(prob, best.x, [*best.free, _PITCH], bounds,
+                                    cfg.max_iterations, pitch_max_rad=pitch_max)
+        iterations += best.iterations
     if lag_on:
-        lag_fit = _fit_lag(prob, best, bounds, cfg)
+        lag_fit = _fit_lag(prob, best, bounds, cfg, pitch_max)
         iterations += lag_fit.iterations
-        if _lag_significant(best, lag_fit, n, cfg):
+        if _significant(best, lag_fit, cfg.lag_alpha, eff):
             best = lag_fit
-    return _result(prob, best, cfg, rejected, iterations, start_ns)
+    return _result(prob, best, cfg, rejected, iterations, start_ns, tau)
 
 
-def _fit_lag(prob: _Problem, fit0: _Fit, bounds: tuple[float, float], cfg: SolverSettings) -> _Fit:
+def _fit_lag(
+    prob: _Problem, fit0: _Fit, bounds: tuple[float, float], cfg: SolverSettings,
+    pitch_max_rad: float,
+) -> _Fit:
     """The joint pose-and-lag fit, started at the best lag of a scan with the lag-0 pose."""
     lags = np.linspace(bounds[0], bounds[1], _LAG_SCAN)
     x = fit0.x.copy()
@@ -535,31 +597,61 @@ def _fit_lag(prob: _Problem, fit0: _Fit, bounds: tuple[float, float], cfg: Solve
         x[_LAG] = lag
         scan.append(prob.cost(x, True))
     x[_LAG] = float(lags[int(np.argmin(scan))])
-    return _levenberg_marquardt(prob, x, [*fit0.free, _LAG], bounds, cfg.max_iterations)
+    return _levenberg_marquardt(prob, x, [*fit0.free, _LAG], bounds, cfg.max_iterations,
+                                pitch_max_rad=pitch_max_rad)
 
 
-def _lag_significant(fit0: _Fit, fit1: _Fit, n: int, cfg: SolverSettings) -> bool:
-    """F-test: does the lag lower the error more than fitting noise would?
+def _correlation_time(prob: _Problem, fit: _Fit, t_s: FloatArray | None) -> float:
+    """The integrated autocorrelation time of the fit's residual, in pairs (>= 1).
 
-    Both fits are scored by the squared angles weighted with the robust weights of the
-    lag fit, so glances (weight near zero) neither hide a real lag nor fake one. Each
-    pair gives two error components, but a smooth arm makes neighbouring pairs alike,
-    so only ``lag_effective_fraction`` of them count as independent.
+    ``1 + 2 sum rho_k`` over the lags before the autocorrelation first drops to zero
+    (the initial positive sequence), averaged over the two tangent components, each
+    weighted by the robust weights so glances do not count. Without times the pairs
+    are taken in the given order.
+    """
+    del t_s  # the pairs are already in time order (see _clean)
+    a, b = prob.tangent_errors(fit.x)
+    w = fit.weights
+    taus = []
+    n = len(a)
+    for e in (a, b):
+        v = w * (e - float((w * e).sum() / max(float(w.sum()), 1e-300)))
+        spec = np.fft.rfft(v, 2 * n)
+        ac = np.fft.irfft(spec * np.conj(spec))[:n]
+        if ac[0] <= 0.0:
+            taus.append(1.0)
+            continue
+        rho = ac[1 : n // 2] / ac[0]
+        stop = np.flatnonzero(rho <= 0.0)
+        k = int(stop[0]) if len(stop) else len(rho)
+        taus.append(1.0 + 2.0 * float(rho[:k].sum()))
+    return max(float(np.mean(taus)), 1.0)
+
+
+def _significant(fit0: _Fit, fit1: _Fit, alpha: float, effective_fraction: float) -> bool:
+    """F-test: does the extra parameter of ``fit1`` lower the error more than fitting
+    noise would, at level ``alpha``?
+
+    Both fits are scored by the squared angles weighted with the robust weights of
+    ``fit1``, so glances (weight near zero) neither hide a real effect nor fake one.
+    Each pair gives two error components, but a smooth arm makes neighbouring pairs
+    alike, so only ``effective_fraction`` of them count as independent.
     """
     w = fit1.weights
     s1 = float((w * fit1.angles**2).sum())
     s0 = float((w * fit0.angles**2).sum())
     if s1 >= s0:
         return False
-    dof = cfg.lag_effective_fraction * 2.0 * float(w.sum()) - len(fit1.free)
+    dof = effective_fraction * 2.0 * float(w.sum()) - len(fit1.free)
     if dof < 1.0:
         return False
     f_stat = (s0 - s1) / max(s1 / dof, 1e-300)
-    return float(fdtrc(1.0, dof, f_stat)) < cfg.lag_alpha
+    return float(fdtrc(1.0, dof, f_stat)) < alpha
 
 
 def _result(
-    prob: _Problem, fit: _Fit, cfg: SolverSettings, rejected: int, iterations: int, start_ns: int
+    prob: _Problem, fit: _Fit, cfg: SolverSettings, rejected: int, iterations: int,
+    start_ns: int, tau: float,
 ) -> RellocResult:
     x = fit.x
     th = fit.angles
@@ -599,6 +691,7 @@ def _result(
         span_deg=span,
         solve_ms=(time.perf_counter_ns() - start_ns) / 1e6,
         iterations=iterations,
+        pitch_offset_rad=float(x[_PITCH]),
     )
 
 

@@ -1,0 +1,106 @@
+"""``laserturret relloc evaluate``: our relloc and the published one on a real recording.
+
+The recording's orientations go through the configured pointing model (``[body]``,
+``[pointing]``; ``docs/relloc.md`` gives the settings for a Myo on the upper arm),
+are paired with the robot positions and solved in windows inside each button
+session, by our solver (``[relloc]``, tz held at 0) and by the published method on
+the same pairs. Exit codes: 0 done; 2 bad flag, unreadable recording, a missing
+array or a wrong shape (named), no session.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from typing import Any
+
+from laserturret.cli import EXIT_OK, EXIT_USAGE
+from laserturret.config import load_settings
+from laserturret.relloc.evaluate import (
+    RecordingError,
+    WindowResult,
+    evaluate_recording,
+    load_recording,
+    summarize,
+)
+from laserturret.runtime.compose import build_pointing, build_solver_settings
+
+_PREFIX = "laserturret: relloc evaluate:"
+
+
+def register_evaluate(cmds: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add ``relloc evaluate`` to the relloc command group."""
+    ev = cmds.add_parser("evaluate", help="ours against the published relloc on a recording")
+    ev.add_argument("recording", metavar="RECORDING.npz",
+                    help="t_s, q_wxyz, button, robot_xyz, head_xyz (docs/relloc.md)")
+    ev.add_argument("--json", action="store_true", help="print one JSON object")
+    ev.add_argument("--window-s", type=float, default=5.0, metavar="S",
+                    help="window length in seconds; 0: whole sessions (default 5)")
+    ev.add_argument("--stride-s", type=float, default=2.5, metavar="S",
+                    help="a window starts every S seconds (default 2.5)")
+    ev.set_defaults(func=_evaluate)
+
+
+def _window_json(r: WindowResult) -> dict[str, Any]:
+    def num(v: float) -> float | None:
+        return round(v, 4) if math.isfinite(v) else None
+
+    pose = r.ours.pose
+    return {
+        "session": r.window.session, "start_s": round(r.window.start_s, 3),
+        "n_pairs": r.n_pairs, "ours_error_m": num(r.ours_error_m),
+        "baseline_error_m": num(r.baseline_error_m), "accepted": r.ours.accepted,
+        "reason": r.ours.reason.name.lower(), "residual_deg": num(r.ours.residual_deg),
+        "lag_s": r.ours.lag_s, "pitch_offset_deg": round(math.degrees(r.ours.pitch_offset_rad), 3),
+        "yaw_deg": None if pose is None else round(math.degrees(pose.yaw), 3),
+        "baseline_yaw_deg": round(math.degrees(r.baseline.pose.yaw), 3),
+        "solve_ms": round(r.ours.solve_ms, 3), "baseline_solve_ms": round(r.baseline.solve_ms, 3),
+    }
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    window_s = args.window_s
+    if not (math.isfinite(window_s) and window_s >= 0.0):
+        print(f"{_PREFIX} --window-s must be a finite number >= 0", file=sys.stderr)
+        return EXIT_USAGE
+    if not (math.isfinite(args.stride_s) and args.stride_s > 0.0):
+        print(f"{_PREFIX} --stride-s must be a finite number > 0", file=sys.stderr)
+        return EXIT_USAGE
+    settings = load_settings(args.config)
+    try:
+        rec = load_recording(args.recording)
+    except RecordingError as err:
+        print(f"{_PREFIX} {err}", file=sys.stderr)
+        return EXIT_USAGE
+    results = evaluate_recording(
+        rec, build_pointing(settings.body, settings.pointing),
+        build_solver_settings(settings.relloc), window_s=window_s or None,
+        stride_s=args.stride_s, max_gap_s=settings.relloc.max_gap_s,
+    )
+    summary = summarize(results)
+    if args.json:
+        print(json.dumps({"recording": args.recording, **summary,
+                          "per_window": [_window_json(r) for r in results]}))
+        return EXIT_OK
+    print(f"{'session':>7} {'start s':>8} {'pairs':>5} {'ours m':>7} {'published m':>11} "
+          f"{'lag s':>6} {'pitch deg':>9}  verdict")
+    for r in results:
+        w = _window_json(r)
+        ours = "-" if w["ours_error_m"] is None else f"{w['ours_error_m']:.3f}"
+        verdict = "accepted" if r.ours.accepted else f"rejected: {r.ours.reason.value}"
+        print(f"{w['session']:>7} {w['start_s']:>8.1f} {w['n_pairs']:>5} {ours:>7} "
+              f"{w['baseline_error_m']:>11.3f} {w['lag_s']:>6.2f} {w['pitch_offset_deg']:>9.1f}"
+              f"  {verdict}")
+    for name in ("ours", "baseline"):
+        s: dict[str, Any] = summary[name]  # type: ignore[assignment]
+        print(f"{name:>8}: position error median {_fmt(s['pos_median_m'])} m, "
+              f"p90 {_fmt(s['pos_p90_m'])} m; yaw spread {s['yaw_spread_deg']:.2f} deg; "
+              f"solve median {_fmt(s['solve_median_ms'])} ms, p90 {_fmt(s['solve_p90_ms'])} ms; "
+              f"accepted {s['accepted']} of {summary['windows']}")
+    return EXIT_OK
+
+
+def _fmt(v: object) -> str:
+    return "-" if not isinstance(v, float) else f"{v:.3f}"

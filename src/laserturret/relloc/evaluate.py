@@ -1,0 +1,269 @@
+"""Relloc on a real recording: our solver and the published method against the truth.
+
+A recording (the layout of ``iros2018_relloc_triangle.npz``, see ``docs/relloc.md``)
+holds, per sample: the time ``t_s`` (s), the IMU orientation ``q_wxyz`` (scalar
+first, sensor frame into the IMU's world frame: z up, yaw origin arbitrary), the
+relloc button, the robot position ``robot_xyz`` and a head marker ``head_xyz``, both
+in the robot frame (metres, origin on the floor). The orientations go through the
+project's pointing model into rays in ``human_footprint``; each ray is paired with
+the robot position by a :class:`PairingBuffer`, as on the devices; windows lie
+inside button sessions. Both methods solve the same pairs. The error of an estimate
+is the horizontal distance between where it puts the person (the origin of
+``human_footprint``, on the vertical through the eyes) and the head marker's mean
+``(x, y)`` over the window.
+"""
+
+from __future__ import annotations
+
+import math
+import zipfile
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from laserturret.errors import RellocError
+from laserturret.geometry.frames import Pose4
+from laserturret.geometry.pointing import PointingModel
+from laserturret.relloc.baseline import BaselineResult, solve_published
+from laserturret.relloc.pairing import NS_PER_S, PairingBuffer, PairSet
+from laserturret.relloc.solver import RellocResult, SolverSettings, solve_relloc
+
+FloatArray = NDArray[np.float64]
+
+#: The arrays a recording must hold: name -> (shape after the sample axis, meaning).
+ARRAYS: dict[str, tuple[tuple[int, ...], str]] = {
+    "t_s": ((), "seconds, increasing"),
+    "q_wxyz": ((4,), "IMU orientation, scalar first"),
+    "button": ((), "1 while a relloc session is on"),
+    "robot_xyz": ((3,), "robot position in the robot frame, metres"),
+    "head_xyz": ((3,), "head marker in the robot frame, metres"),
+}
+
+
+class RecordingError(RellocError):
+    """The recording cannot be used; the message names the array and why."""
+
+
+@dataclass(frozen=True, slots=True)
+class Recording:
+    """A validated recording; ``q_xyzw`` is reordered to the project's (x, y, z, w)."""
+
+    t_s: FloatArray
+    q_xyzw: FloatArray
+    button: NDArray[np.bool_]
+    robot_xyz: FloatArray
+    head_xyz: FloatArray
+
+    @property
+    def sessions(self) -> list[tuple[int, int]]:
+        """``[start, stop)`` sample ranges where the button is held, in order."""
+        b = np.concatenate(([0], self.button.astype(np.int8), [0]))
+        edges = np.flatnonzero(np.diff(b))
+        return [(int(a), int(e)) for a, e in zip(edges[::2], edges[1::2], strict=True)]
+
+
+def recording_from_arrays(arrays: Mapping[str, object]) -> Recording:
+    """Validate the arrays of a recording.
+
+    Raises:
+        RecordingError: a missing array, a wrong shape or length, a non-finite time or
+            orientation, times that do not increase, or no session at all.
+    """
+    missing = [name for name in ARRAYS if name not in arrays]
+    if missing:
+        raise RecordingError(f"missing array(s) {', '.join(missing)}")
+    values: dict[str, FloatArray] = {}
+    n: int | None = None
+    for name, (tail, meaning) in ARRAYS.items():
+        try:
+            arr = np.asarray(arrays[name], dtype=np.float64)
+        except (TypeError, ValueError) as err:
+            raise RecordingError(f"array {name}: not numeric ({err})") from err
+        if arr.ndim != 1 + len(tail) or arr.shape[1:] != tail:
+            want = "(N" + "".join(f", {k}" for k in tail) + ")"
+            raise RecordingError(f"array {name}: shape {arr.shape}, expected {want} ({meaning})")
+        if n is None:
+            n = len(arr)
+        elif len(arr) != n:
+            raise RecordingError(f"array {name}: {len(arr)} samples, t_s has {n}")
+        values[name] = arr
+    t, q = values["t_s"], values["q_wxyz"]
+    if not np.isfinite(t).all():
+        raise RecordingError("array t_s: non-finite time")
+    if len(t) > 1 and not (np.diff(t) > 0.0).all():
+        raise RecordingError("array t_s: times must increase")
+    norm = np.linalg.norm(q, axis=1)
+    if not (np.isfinite(q).all() and (norm > 1e-9).all()):
+        raise RecordingError("array q_wxyz: non-finite or zero quaternion")
+    button = values["button"] > 0.5
+    rec = Recording(t, (q / norm[:, None])[:, [1, 2, 3, 0]], button, values["robot_xyz"],
+                    values["head_xyz"])
+    if not rec.sessions:
+        raise RecordingError("array button: no session (the button is never held)")
+    return rec
+
+
+def load_recording(path: str | Path) -> Recording:
+    """Read and validate a recording ``.npz``.
+
+    Raises:
+        RecordingError: unreadable or not an ``.npz``, or invalid (named).
+    """
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if not isinstance(data, np.lib.npyio.NpzFile):
+                raise RecordingError(f"{path}: not an .npz archive")
+            arrays = {name: data[name] for name in data.files if name in ARRAYS}
+            missing = [name for name in ARRAYS if name not in data.files]
+    except OSError as err:
+        raise RecordingError(f"{path}: cannot read ({err})") from err
+    except (ValueError, zipfile.BadZipFile, EOFError) as err:
+        raise RecordingError(f"{path}: not a readable .npz archive ({err})") from err
+    if missing:
+        raise RecordingError(f"{path}: missing array(s) {', '.join(missing)}")
+    try:
+        return recording_from_arrays(arrays)
+    except RecordingError as err:
+        raise RecordingError(f"{path}: {err}") from err
+
+
+@dataclass(frozen=True, slots=True)
+class Window:
+    """Samples ``index`` of session ``session`` (0-based) from ``start_s`` to ``end_s``."""
+
+    session: int
+    start_s: float
+    end_s: float
+    index: NDArray[np.intp]
+
+
+def windows(rec: Recording, window_s: float | None, stride_s: float) -> list[Window]:
+    """Windows of ``window_s`` starting every ``stride_s`` inside each session, each
+    ending by the session's end (``None``: one window per whole session)."""
+    out = []
+    for k, (a, e) in enumerate(rec.sessions):
+        t = rec.t_s[a:e]
+        if window_s is None:
+            out.append(Window(k, float(t[0]), float(t[-1]), np.arange(a, e)))
+            continue
+        start = float(t[0])
+        while start + window_s <= float(t[-1]) + 1e-9:
+            idx = a + np.flatnonzero((t >= start) & (t < start + window_s))
+            out.append(Window(k, start, start + window_s, idx))
+            start += stride_s
+    return out
+
+
+def window_pairs(
+    rec: Recording, model: PointingModel, index: NDArray[np.intp], max_gap_s: float
+) -> PairSet:
+    """The pairs of samples ``index``: rays through the pointing model, each paired with
+    the robot position at its time by a :class:`PairingBuffer`."""
+    origins, directions = model.rays(rec.q_xyzw[index])
+    buf = PairingBuffer(max(len(index), 2), max_gap_s)
+    for k, i in enumerate(index):
+        stamp = round(float(rec.t_s[i]) * NS_PER_S)
+        buf.push_dot(stamp, rec.robot_xyz[i])
+        buf.push_ray(stamp, origins[k], directions[k])
+    return buf.pairs()
+
+
+def person_error_m(pose: Pose4, head_xy: FloatArray) -> float:
+    """Horizontal distance (m) from where ``pose`` (of the robot frame in
+    ``human_footprint``) puts the person's origin to the head marker ``head_xy``."""
+    person = pose.inverse()
+    return math.hypot(person.tx - float(head_xy[0]), person.ty - float(head_xy[1]))
+
+
+@dataclass(frozen=True, slots=True)
+class WindowResult:
+    """Both methods on one window; errors in metres (NaN: ours gave no pose)."""
+
+    window: Window
+    n_pairs: int
+    ours: RellocResult
+    baseline: BaselineResult
+    ours_error_m: float
+    baseline_error_m: float
+
+
+def evaluate_window(
+    rec: Recording, model: PointingModel, settings: SolverSettings, window: Window,
+    max_gap_s: float, fix_z_m: float | None = 0.0,
+) -> WindowResult:
+    """Ours (tz held at ``fix_z_m``: both frames on the floor) and the published method
+    on the same pairs of ``window``."""
+    pairs = window_pairs(rec, model, window.index, max_gap_s)
+    head_xy = rec.head_xyz[window.index, :2].mean(axis=0)
+    ours = solve_relloc(pairs.origins, pairs.directions, pairs.dots, pairs.t_s,
+                        settings=settings, fix_z_m=fix_z_m)
+    base = solve_published(pairs.origins, pairs.directions, pairs.dots)
+    ours_err = math.nan if ours.pose is None else person_error_m(ours.pose, head_xy)
+    return WindowResult(window, len(pairs), ours, base, ours_err,
+                        person_error_m(base.pose, head_xy))
+
+
+def evaluate_recording(
+    rec: Recording, model: PointingModel, settings: SolverSettings, *,
+    window_s: float | None = 5.0, stride_s: float = 2.5, max_gap_s: float = 0.1,
+    fix_z_m: float | None = 0.0,
+) -> list[WindowResult]:
+    """Every window of the recording through both methods."""
+    return [evaluate_window(rec, model, settings, w, max_gap_s, fix_z_m)
+            for w in windows(rec, window_s, stride_s)]
+
+
+def yaw_spread_deg(sessions: list[int], yaws_rad: list[float]) -> float:
+    """RMS deviation (degrees) of each estimate's yaw from its session's circular mean.
+
+    The person stands still during a session, so a consistent method gives the same
+    yaw in every window of it; 0 with fewer than two estimates in every session.
+    """
+    dev = []
+    for k in set(sessions):
+        y = np.array([v for s, v in zip(sessions, yaws_rad, strict=True) if s == k])
+        if len(y) < 2:
+            continue
+        mean = math.atan2(float(np.sin(y).mean()), float(np.cos(y).mean()))
+        dev.extend(np.angle(np.exp(1j * (y - mean))))
+    return math.degrees(math.sqrt(float(np.mean(np.square(dev))))) if dev else 0.0
+
+
+def _stats(errors: list[float], ms: list[float]) -> dict[str, float | None]:
+    def pct(v: list[float], q: float) -> float | None:
+        return round(float(np.percentile(v, q)), 4) if v else None
+
+    return {"pos_median_m": pct(errors, 50), "pos_p90_m": pct(errors, 90),
+            "solve_median_ms": pct(ms, 50), "solve_p90_ms": pct(ms, 90)}
+
+
+def summarize(results: list[WindowResult]) -> dict[str, object]:
+    """The JSON-ready summary: per method the median and 90th percentile of the
+    position error over the windows where ours gave a pose (the same windows for
+    both), solve times, yaw spread and acceptance; ours also over its accepted
+    windows; the rejected windows with their reasons. No NaN: missing is None."""
+    solved = [r for r in results if r.ours.pose is not None]
+    sessions = [r.window.session for r in solved]
+    ours_yaw = [r.ours.pose.yaw for r in solved if r.ours.pose is not None]
+    accepted = [r for r in solved if r.ours.accepted]
+    ours: dict[str, object] = {
+        **_stats([r.ours_error_m for r in solved], [r.ours.solve_ms for r in results]),
+        "yaw_spread_deg": round(yaw_spread_deg(sessions, ours_yaw), 3),
+        "accepted": len(accepted),
+        "accepted_pos_median_m": _stats([r.ours_error_m for r in accepted], [])["pos_median_m"],
+        "accepted_pos_p90_m": _stats([r.ours_error_m for r in accepted], [])["pos_p90_m"],
+    }
+    base: dict[str, object] = {
+        **_stats([r.baseline_error_m for r in solved], [r.baseline.solve_ms for r in results]),
+        "yaw_spread_deg": round(yaw_spread_deg(sessions, [r.baseline.pose.yaw for r in solved]),
+                                3),
+        "accepted": sum(r.baseline.accepted for r in solved),
+    }
+    rejected = [{"session": r.window.session, "start_s": round(r.window.start_s, 3),
+                 "reason": r.ours.reason.name.lower(), "detail": r.ours.reason.value}
+                for r in results if not r.ours.accepted]
+    return {"windows": len(results), "accepted": len(accepted), "ours": ours,
+            "baseline": base, "rejected": rejected}

@@ -1,0 +1,138 @@
+"""``laserturret relloc evaluate``: a synthetic recording with known truth, error paths."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from laserturret.cli import main
+from laserturret.geometry.frames import Pose4
+from laserturret.geometry.pointing import BodyMeasures, PointingModel
+
+#: A Myo on the upper arm, the published body (docs/relloc.md).
+MYO_TOML = """
+[body]
+handedness = "ignore"
+eye_height_m = 1.70
+shoulder_height_m = 1.47
+shoulder_to_wrist_m = 0.52
+wrist_to_fingertip_m = 0.18
+
+[pointing]
+imu_mount_quat = [0.0, 0.0, 0.0, 1.0]
+arm_axis = [-1.0, 0.0, 0.0]
+"""
+#: Where the person stands in the robot frame (x, y, heading) and the Myo's yaw origin.
+PERSON = (2.3, -1.1, 2.4)
+IMU_YAW = 0.9
+
+
+def make_recording(path: Path, **override: np.ndarray) -> dict[str, np.ndarray]:
+    """Two 12 s sessions at 30 Hz, a robot flying a triangle, a person pointing exactly
+    at it with a Myo (scalar first, arm along -x), standing at :data:`PERSON`."""
+    model = PointingModel(BodyMeasures(1.70, 1.47, 0.0, 0.52, 0.18), arm_axis=(-1.0, 0.0, 0.0),
+                          yaw_origin_rad=IMU_YAW)
+    person = Pose4(PERSON[0], PERSON[1], 0.0, PERSON[2])  # person's frame in the robot frame
+    robot_in_person = person.inverse()
+    t = np.arange(0.0, 30.0, 1.0 / 30.0)
+    corners = np.array([[-1.5, -2.0, 0.5], [0.5, -0.8, 0.9], [-1.2, 0.3, 0.3]])
+    u = (t / 2.0) % 3.0
+    k = np.floor(u).astype(int)
+    robot = corners[k] + (u - k)[:, None] * (corners[(k + 1) % 3] - corners[k])
+    target = robot_in_person.apply(robot)
+    q_xyzw = np.array([model.quat_pointing_at(p, roll_rad=0.3 * math.sin(ti))
+                       for p, ti in zip(target, t, strict=True)])
+    button = ((t > 2.0) & (t < 14.0)) | ((t > 16.0) & (t < 28.0))
+    head = np.tile([PERSON[0], PERSON[1], 1.80], (len(t), 1))
+    arrays = {"t_s": t, "q_wxyz": q_xyzw[:, [3, 0, 1, 2]], "button": button.astype(np.int8),
+              "robot_xyz": robot, "head_xyz": head, **override}
+    np.savez(path, **arrays)
+    return arrays
+
+
+@pytest.fixture
+def myo_config(tmp_path: Path) -> Path:
+    cfg = tmp_path / "myo.toml"
+    cfg.write_text(MYO_TOML)
+    return cfg
+
+
+def evaluate(config: Path, *args: str) -> int:
+    return main(["--config", str(config), "relloc", "evaluate", *args])
+
+
+def test_a_synthetic_recording_is_recovered_by_both_methods(
+    tmp_path: Path, myo_config: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rec = tmp_path / "rec.npz"
+    make_recording(rec)
+    assert evaluate(myo_config, str(rec), "--json") == 0
+    out = json.loads(capsys.readouterr().out)
+    # 12 s sessions: 5 s windows every 2.5 s, 3 per session (the last must end in it).
+    assert out["windows"] == 6 and out["accepted"] == 6
+    for method in ("ours", "baseline"):
+        for key in ("pos_median_m", "pos_p90_m", "solve_median_ms"):
+            assert key in out[method]
+    assert out["ours"]["pos_p90_m"] < 0.01
+    assert out["baseline"]["pos_p90_m"] < 0.05
+    assert out["ours"]["yaw_spread_deg"] < 0.1
+    assert {w["session"] for w in out["per_window"]} == {0, 1}
+    assert all(w["lag_s"] == 0.0 for w in out["per_window"])
+    assert out["rejected"] == []
+
+
+def test_window_and_stride_flags_and_the_text_report(
+    tmp_path: Path, myo_config: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rec = tmp_path / "rec.npz"
+    make_recording(rec)
+    assert evaluate(myo_config, str(rec), "--window-s", "0", "--json") == 0
+    assert json.loads(capsys.readouterr().out)["windows"] == 2  # whole sessions
+    assert evaluate(myo_config, str(rec), "--window-s", "4", "--stride-s", "4") == 0
+    text = capsys.readouterr().out
+    assert "ours: position error median" in text and "baseline: position error" in text
+    assert text.count("accepted\n") == 4  # 2 windows of 4 s in each 12 s session
+
+
+@pytest.mark.parametrize(
+    ("override", "named"),
+    [
+        ({"q_wxyz": np.zeros((900, 3))}, "array q_wxyz: shape (900, 3)"),
+        ({"robot_xyz": np.zeros((10, 3))}, "array robot_xyz: 10 samples"),
+        ({"button": np.zeros(900)}, "no session"),
+        ({"t_s": np.zeros(900)}, "t_s: times must increase"),
+    ],
+)
+def test_bad_arrays_exit_2_naming_them(
+    tmp_path: Path, myo_config: Path, capsys: pytest.CaptureFixture[str],
+    override: dict[str, np.ndarray], named: str,
+) -> None:
+    rec = tmp_path / "rec.npz"
+    make_recording(rec, **override)
+    assert evaluate(myo_config, str(rec)) == 2
+    err = capsys.readouterr().err
+    assert named in err and str(rec) in err and "Traceback" not in err
+
+
+def test_a_missing_array_an_unreadable_file_and_bad_flags_exit_2(
+    tmp_path: Path, myo_config: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rec = tmp_path / "rec.npz"
+    arrays = make_recording(rec)
+    del arrays["head_xyz"]
+    np.savez(rec, **arrays)
+    assert evaluate(myo_config, str(rec)) == 2
+    assert "missing array(s) head_xyz" in capsys.readouterr().err
+    junk = tmp_path / "junk.npz"
+    junk.write_text("not a zip")
+    assert evaluate(myo_config, str(junk)) == 2
+    assert "junk.npz" in capsys.readouterr().err
+    assert evaluate(myo_config, str(tmp_path / "absent.npz")) == 2
+    assert "cannot read" in capsys.readouterr().err
+    for flag, value in (("--window-s", "-1"), ("--stride-s", "0"), ("--window-s", "nan")):
+        assert evaluate(myo_config, str(rec), flag, value) == 2
+        assert flag in capsys.readouterr().err
