@@ -129,8 +129,9 @@ def test_lag_recovered_from_noisy_participant(lag_s: float) -> None:
         assert r.lag_s == pytest.approx(lag_s, abs=0.05)
         errors.append(pos_error(r, run.true_pose))
         blind.append(pos_error(solve_run(run, estimate_lag=False), run.true_pose))
-    # Trailing by 0.25 s costs a lot; leading by 0.15 s less, but never hurts.
-    assert np.median(errors) < (0.6 if lag_s > 0 else 1.0) * np.median(blind)
+    # Trailing by 0.25 s costs a lot; leading by 0.15 s less, but never hurts. (Both
+    # fits estimate the pitch offset, which absorbs a little of a lag's effect.)
+    assert np.median(errors) < (0.7 if lag_s > 0 else 1.0) * np.median(blind)
 
 
 def test_pairing_at_the_known_lag_leaves_no_lag_to_find() -> None:

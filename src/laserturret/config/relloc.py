@@ -39,9 +39,6 @@ class RellocConfig(Section):
         15.0, ge=0.0, le=45.0,
         description="largest vertical pointing offset of a person, estimated with the pose; 0: off",
     )
-    pitch_offset_sigma_deg: float = Field(
-        5.0, gt=0.0, le=45.0, description="spread of people's vertical offsets (prior)"
-    )
     buffer_capacity: int = Field(1024, ge=16, le=1_000_000, description="ring size per stream")
     max_gap_s: float = Field(0.1, gt=0.0, description="no pair across a longer gap in dots")
 

@@ -98,7 +98,6 @@ class SolverSettings:
     lag_alpha: float
     lag_effective_fraction: float
     pitch_offset_max_deg: float
-    pitch_offset_sigma_deg: float
 
 
 @dataclass(frozen=True, slots=True)
@@ -212,8 +211,6 @@ class _Problem:
         self.loss = loss
         self.scale2 = scale_rad * scale_rad
         self.n = len(origins)
-        # Weight of the prior on the pitch offset, in cost units per radian^2 (0: none).
-        self.pitch_prior = 0.0
         # A fixed orthonormal tangent basis of every ray direction: u1 horizontal (to
         # the left of the ray), u2 = d x u1 upward, so raising a ray by the pitch offset
         # is a rotation in the (d, u2) plane. A near-vertical ray takes any u1.
@@ -280,8 +277,7 @@ class _Problem:
         """Half the robust cost, ``scale^2 / 2 * sum rho((angle/scale)^2)``."""
         th = self.angles(x, lag_free)
         rho, _ = _loss_weights(self.loss, th * th / self.scale2)
-        prior = 0.5 * self.pitch_prior * float(x[_PITCH]) ** 2
-        return 0.5 * self.scale2 * float(rho.sum()) + prior
+        return 0.5 * self.scale2 * float(rho.sum())
 
     def linearize(
         self, x: FloatArray, free: list[int]
@@ -332,19 +328,14 @@ class _Problem:
                 # and the angle changes by -b/sin per radian.
                 jac[:n, col] = 0.0
                 jac[n:, col] = -c
-                g[col] = float((-(w * k) * b).sum()) + self.pitch_prior * float(x[_PITCH])
+                g[col] = float((-(w * k) * b).sum())
             else:
                 jac[:n, col] = jq[0][j]
                 jac[n:, col] = jq[1][j]
                 g[col] = float(gq[j].sum())
         w2 = np.concatenate((w, w))
         h = (jac * w2[:, None]).T @ jac
-        cost = 0.5 * self.scale2 * float(rho.sum())
-        if _PITCH in free:
-            col = free.index(_PITCH)
-            h[col, col] += self.pitch_prior
-            cost += 0.5 * self.pitch_prior * float(x[_PITCH]) ** 2
-        return cost, g, h, th, w
+        return 0.5 * self.scale2 * float(rho.sum()), g, h, th, w
 
     def q_vectors(self, x: FloatArray) -> FloatArray:
         """``(N, 3)`` vectors from each ray origin to its transformed dot."""
@@ -555,28 +546,24 @@ def solve_relloc(
     prob = _Problem(o, d, p, t, path, cfg.loss, math.radians(cfg.loss_scale_deg))
     base_free = [_TX, _TY, _YAW] if fix_z_m is not None else [_TX, _TY, _TZ, _YAW]
     bounds = (cfg.lag_min_s, cfg.lag_max_s)
+    pitch_max = math.radians(cfg.pitch_offset_max_deg)
+    if pitch_max > 0.0:
+        base_free.append(_PITCH)
 
     probes = [
-        _levenberg_marquardt(prob, x0, base_free, bounds, _PROBE_ITERATIONS)
+        _levenberg_marquardt(prob, x0, base_free, bounds, _PROBE_ITERATIONS,
+                             pitch_max_rad=pitch_max)
         for x0 in _grid_starts(prob, fix_z_m, cfg.yaw_grid, cfg.starts)
     ]
     lead = min(probes, key=lambda f: f.cost)
-    best = _levenberg_marquardt(prob, lead.x, base_free, bounds, cfg.max_iterations, lead)
-    iterations = sum(f.iterations for f in probes) + best.iterations - lead.iterations
+    iterations = sum(f.iterations for f in probes)
+    best = _levenberg_marquardt(prob, lead.x, base_free, bounds, cfg.max_iterations, lead,
+                                pitch_max_rad=pitch_max)
+    iterations += best.iterations - lead.iterations
     # How many error components are independent: the configured fraction, or fewer if
-    # the residual of the plain fit is correlated over a longer time (a real arm).
-    tau = _correlation_time(prob, best, t)
+    # the residual is correlated over a longer time (a real arm).
+    tau = _correlation_time(prob, best)
     eff = min(cfg.lag_effective_fraction, 1.0 / tau)
-    pitch_max = math.radians(cfg.pitch_offset_max_deg)
-    if pitch_max > 0.0:
-        # A person's vertical offset is a prior N(0, sigma): in the cost's units (squared
-        # angles of tau-correlated errors of variance s2) its weight is s2 tau / sigma^2.
-        w = best.weights
-        s2 = float((w * best.angles**2).sum()) / max(2.0 * float(w.sum()), 1e-300)
-        prob.pitch_prior = s2 * tau / math.radians(cfg.pitch_offset_sigma_deg) ** 2
-        best = _levenberg_marquardt(prob, best.x, [*best.free, _PITCH], bounds,
-                                    cfg.max_iterations, pitch_max_rad=pitch_max)
-        iterations += best.iterations
     if lag_on:
         lag_fit = _fit_lag(prob, best, bounds, cfg, pitch_max)
         iterations += lag_fit.iterations
@@ -601,15 +588,14 @@ def _fit_lag(
                                 pitch_max_rad=pitch_max_rad)
 
 
-def _correlation_time(prob: _Problem, fit: _Fit, t_s: FloatArray | None) -> float:
+def _correlation_time(prob: _Problem, fit: _Fit) -> float:
     """The integrated autocorrelation time of the fit's residual, in pairs (>= 1).
 
     ``1 + 2 sum rho_k`` over the lags before the autocorrelation first drops to zero
     (the initial positive sequence), averaged over the two tangent components, each
-    weighted by the robust weights so glances do not count. Without times the pairs
-    are taken in the given order.
+    weighted by the robust weights so glances do not count. The pairs are in time
+    order (see :func:`_clean`; without times, in the order given).
     """
-    del t_s  # the pairs are already in time order (see _clean)
     a, b = prob.tangent_errors(fit.x)
     w = fit.weights
     taus = []

@@ -106,7 +106,6 @@ def build_solver_settings(cfg: RellocConfig) -> SolverSettings:
         lag_alpha=cfg.lag_alpha,
         lag_effective_fraction=cfg.lag_effective_fraction,
         pitch_offset_max_deg=cfg.pitch_offset_max_deg,
-        pitch_offset_sigma_deg=cfg.pitch_offset_sigma_deg,
     )
 
 
