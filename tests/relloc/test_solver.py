@@ -6,6 +6,7 @@ import asyncio
 import math
 import threading
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -315,3 +316,71 @@ def test_identical_dots_and_rays_are_degenerate() -> None:
     r = solve_relloc(np.tile(EYE, (n, 1)), np.tile([1.0, 0.0, -1.0], (n, 1)),
                      np.tile([1.5, 0.0, 0.0], (n, 1)), np.arange(n) / 50.0)
     assert r.reason is RellocReason.DEGENERATE_GEOMETRY
+
+
+@pytest.mark.parametrize("seed", [0, 1, 3])
+def test_a_lag_far_outside_its_range_is_rejected_not_accepted_metres_off(seed: int) -> None:
+    """Issue 10: ``relloc simulate --seed 0 --lag 2.5`` then ``solve`` was accepted with
+    the turret 3.9 m under the floor; tz free (as the CLI solves) and tz held."""
+    run = simulate_run(seed, params=ParticipantParams(lag_s=2.5))
+    free = solve_run(run)
+    held = solve_run(run, fix_z_m=0.0)
+    for r in (free, held):
+        assert not r.accepted and r.detail
+        assert r.reason in (RellocReason.IMPLAUSIBLE_POSE, RellocReason.AT_LIMIT,
+                            RellocReason.DEGENERATE_GEOMETRY, RellocReason.TOO_UNCERTAIN)
+    if seed == 0:
+        assert free.reason is RellocReason.IMPLAUSIBLE_POSE and "below the floor" in free.detail
+
+
+def test_each_plausibility_rule_names_its_reason() -> None:
+    truth = pose_from_stand(3.0, 0.5, 2.5)
+    o, d, p, t = exact_pairs(truth, lag_s=0.25)
+    ok = solve_relloc(o, d, p, t, fix_z_m=0.0)
+    assert ok.accepted and ok.detail == ""
+    low = solve_relloc(o, d, p, t, fix_z_m=-1.5)
+    assert low.reason is RellocReason.IMPLAUSIBLE_POSE and "below the floor" in low.detail
+    near = replace(SETTINGS, max_range_m=2.0)
+    far = solve_relloc(o, d, p, t, fix_z_m=0.0, settings=near)
+    assert far.reason is RellocReason.IMPLAUSIBLE_POSE and "pointing range" in far.detail
+    short = replace(SETTINGS, lag_max_s=0.15)
+    trailing = simulate_run(1, params=ParticipantParams(lag_s=0.3))
+    edge = solve_run(trailing, fix_z_m=0.0, settings=short)
+    assert edge.reason is RellocReason.AT_LIMIT and "lag" in edge.detail
+    strict = replace(SETTINGS, max_sigma_m=1e-9)
+    noisy = simulate_run(2, params=ParticipantParams(lag_s=0.0))
+    vague = solve_run(noisy, fix_z_m=0.0, settings=strict)
+    assert vague.reason is RellocReason.TOO_UNCERTAIN and "sigma" in vague.detail
+
+
+def test_a_pitch_offset_is_recovered_with_tz_held_and_pinned_at_its_bound_rejected() -> None:
+    truth = pose_from_stand(2.5, -0.7, 1.0)
+    o, d, p, t = exact_pairs(truth)
+    tilt = math.radians(-6.0)  # the arm points 6 deg above what the person looks at
+    h = np.hypot(d[:, 0], d[:, 1])
+    el = np.arctan2(d[:, 2], h) - tilt
+    raised = np.column_stack((d[:, 0] / h * np.cos(el), d[:, 1] / h * np.cos(el), np.sin(el)))
+    r = solve_relloc(o, raised, p, t, fix_z_m=0.0)
+    assert r.accepted and math.degrees(r.pitch_offset_rad) == pytest.approx(-6.0, abs=0.01)
+    assert pos_error(r, truth) < 1e-3
+    narrow = solve_relloc(o, raised, p, t, fix_z_m=0.0,
+                          settings=replace(SETTINGS, pitch_offset_max_deg=3.0))
+    assert narrow.reason is RellocReason.AT_LIMIT and "pitch" in narrow.detail
+    off = solve_relloc(o, raised, p, t, fix_z_m=0.0,
+                       settings=replace(SETTINGS, pitch_offset_max_deg=0.0))
+    assert off.pitch_offset_rad == 0.0 and pos_error(off, truth) > 0.1
+
+
+def test_sigmas_cover_about_two_thirds_of_simulated_errors() -> None:
+    """Errors within one sigma (tx and ty) over simulated runs: about 68 % if honest.
+    Measured over 60 runs: 51-59 % (docs/relloc.md); the old independent-error sigmas
+    covered far less."""
+    z = []
+    for seed in range(24):
+        run = simulate_run(seed, params=ParticipantParams(lag_s=0.0))
+        r = solve_run(run, fix_z_m=0.0)
+        assert r.accepted and r.pose is not None
+        z += [abs(r.pose.tx - run.true_pose.tx) / r.sigma_tx_m,
+              abs(r.pose.ty - run.true_pose.ty) / r.sigma_ty_m]
+    within = float(np.mean(np.asarray(z) < 1.0))
+    assert 0.4 <= within <= 0.9

@@ -39,6 +39,15 @@ class RellocConfig(Section):
         15.0, ge=0.0, le=45.0,
         description="largest vertical pointing offset of a person, estimated with the pose; 0: off",
     )
+    max_abs_tz_m: float = Field(
+        1.0, gt=0.0, description="reject a turret frame farther above or below the floor"
+    )
+    max_range_m: float = Field(
+        7.0, gt=0.0, description="reject fitted dots farther from the person than this"
+    )
+    max_sigma_m: float = Field(
+        0.5, gt=0.0, description="reject an estimate whose position sigma is larger"
+    )
     buffer_capacity: int = Field(1024, ge=16, le=1_000_000, description="ring size per stream")
     max_gap_s: float = Field(0.1, gt=0.0, description="no pair across a longer gap in dots")
 

@@ -77,6 +77,9 @@ class RellocReason(Enum):
     RESIDUAL_TOO_HIGH = "residual above the threshold"
     TOO_FEW_PAIRS = "too few usable pairs"
     DEGENERATE_GEOMETRY = "the dots span too small an angle from the user"
+    IMPLAUSIBLE_POSE = "the turret would be under the floor, far above or beyond pointing range"
+    AT_LIMIT = "the lag or the pitch offset sits at the edge of its range"
+    TOO_UNCERTAIN = "the position's standard deviation is above the limit"
 
 
 @dataclass(frozen=True, slots=True)
@@ -98,6 +101,9 @@ class SolverSettings:
     lag_alpha: float
     lag_effective_fraction: float
     pitch_offset_max_deg: float
+    max_abs_tz_m: float
+    max_range_m: float
+    max_sigma_m: float
 
 
 @dataclass(frozen=True, slots=True)
@@ -127,6 +133,7 @@ class RellocResult:
     solve_ms: float
     iterations: int
     pitch_offset_rad: float = 0.0
+    detail: str = ""
 
 
 @dataclass(frozen=True, slots=True)
@@ -546,7 +553,9 @@ def solve_relloc(
     prob = _Problem(o, d, p, t, path, cfg.loss, math.radians(cfg.loss_scale_deg))
     base_free = [_TX, _TY, _YAW] if fix_z_m is not None else [_TX, _TY, _TZ, _YAW]
     bounds = (cfg.lag_min_s, cfg.lag_max_s)
-    pitch_max = math.radians(cfg.pitch_offset_max_deg)
+    # A vertical pointing offset and tz move the rays alike (up or down by about the
+    # same angle), so the offset is estimated only with tz held.
+    pitch_max = math.radians(cfg.pitch_offset_max_deg) if fix_z_m is not None else 0.0
     if pitch_max > 0.0:
         base_free.append(_PITCH)
 
@@ -569,7 +578,7 @@ def solve_relloc(
         iterations += lag_fit.iterations
         if _significant(best, lag_fit, cfg.lag_alpha, eff):
             best = lag_fit
-    return _result(prob, best, cfg, rejected, iterations, start_ns, tau)
+    return _result(prob, best, cfg, rejected, iterations, start_ns)
 
 
 def _fit_lag(
@@ -635,9 +644,46 @@ def _significant(fit0: _Fit, fit1: _Fit, alpha: float, effective_fraction: float
     return float(fdtrc(1.0, dof, f_stat)) < alpha
 
 
+#: A lag within this of a bound of its range counts as at the bound (seconds).
+_LAG_EDGE_S = 1e-3
+#: A pitch offset within this of its bound counts as at the bound (radians).
+_PITCH_EDGE_RAD = 1e-4
+
+
+def _implausible(prob: _Problem, fit: _Fit, cfg: SolverSettings) -> tuple[RellocReason, str] | None:
+    """Why the fit cannot be physical, if it cannot: ``base_frame`` and
+    ``human_footprint`` both stand on the floor, the person points within range, and
+    a lag or pitch offset pinned at its bound means the truth lies outside the range."""
+    x = fit.x
+    tz = float(x[_TZ])
+    if abs(tz) > cfg.max_abs_tz_m:
+        where = "below the floor" if tz < 0.0 else "above the floor"
+        return RellocReason.IMPLAUSIBLE_POSE, (
+            f"tz {tz:.2f} m: the turret frame {abs(tz):.2f} m {where} "
+            f"(at most {cfg.max_abs_tz_m} m)")
+    q = prob.q_vectors(x)
+    dots = q + prob.o
+    far = float(np.percentile(np.hypot(dots[:, 0], dots[:, 1]), 95.0))
+    if far > cfg.max_range_m:
+        return RellocReason.IMPLAUSIBLE_POSE, (
+            f"the fitted dots lie up to {far:.1f} m from the person "
+            f"(pointing range {cfg.max_range_m} m)")
+    if _LAG in fit.free and cfg.lag_max_s > cfg.lag_min_s and (
+        x[_LAG] <= cfg.lag_min_s + _LAG_EDGE_S or x[_LAG] >= cfg.lag_max_s - _LAG_EDGE_S
+    ):
+        return RellocReason.AT_LIMIT, (
+            f"lag {x[_LAG]:.3f} s at the edge of [{cfg.lag_min_s}, {cfg.lag_max_s}] s")
+    pitch_max = math.radians(cfg.pitch_offset_max_deg)
+    if _PITCH in fit.free and abs(float(x[_PITCH])) >= pitch_max - _PITCH_EDGE_RAD:
+        return RellocReason.AT_LIMIT, (
+            f"pitch offset {math.degrees(x[_PITCH]):.1f} deg at the edge of "
+            f"+-{cfg.pitch_offset_max_deg} deg")
+    return None
+
+
 def _result(
     prob: _Problem, fit: _Fit, cfg: SolverSettings, rejected: int, iterations: int,
-    start_ns: int, tau: float,
+    start_ns: int,
 ) -> RellocResult:
     x = fit.x
     th = fit.angles
@@ -647,17 +693,32 @@ def _result(
     sig = {j: math.nan for j in (_TX, _TY, _YAW)}
     degenerate = not np.all(np.isfinite(h)) or np.linalg.cond(h) > _MAX_CONDITION
     if not degenerate:
+        # The Gauss-Newton covariance s2 H^-1 counts every error component as
+        # independent; the arm's errors are correlated over tau pairs, so there are
+        # only 1/tau as many independent ones and the variance is tau times larger.
+        # tau is at least 1/lag_effective_fraction, the count the F-tests use.
         w = fit.weights
-        dof = max(2.0 * float(w.sum()) - len(free), 1.0)
-        s2 = float((w * th * th).sum()) / dof
-        cov = s2 * np.linalg.inv(h)
+        tau = max(_correlation_time(prob, fit), 1.0 / cfg.lag_effective_fraction)
+        dof = max(2.0 * float(w.sum()) / tau - len(free), 1.0)
+        s2 = float((w * th * th).sum()) / tau / dof
+        cov = s2 * tau * np.linalg.inv(h)
         for j in sig:
             sig[j] = math.sqrt(max(float(cov[free.index(j), free.index(j)]), 0.0))
     span = _span_deg(prob, x)
+    detail = ""
+    implausible = None if degenerate else _implausible(prob, fit, cfg)
     if degenerate or span < cfg.min_span_deg:
         reason = RellocReason.DEGENERATE_GEOMETRY
+        detail = f"span {span:.1f} deg (minimum {cfg.min_span_deg} deg)"
     elif residual_deg >= cfg.threshold_deg:
         reason = RellocReason.RESIDUAL_TOO_HIGH
+        detail = f"residual {residual_deg:.2f} deg (threshold {cfg.threshold_deg} deg)"
+    elif implausible is not None:
+        reason, detail = implausible
+    elif max(sig[_TX], sig[_TY]) > cfg.max_sigma_m:
+        reason = RellocReason.TOO_UNCERTAIN
+        detail = (f"sigma tx {sig[_TX]:.2f} m, ty {sig[_TY]:.2f} m "
+                  f"(at most {cfg.max_sigma_m} m)")
     else:
         reason = RellocReason.ACCEPTED
     pose = Pose4(float(x[_TX]), float(x[_TY]), float(x[_TZ]), wrap_angle(float(x[_YAW])))
@@ -678,6 +739,7 @@ def _result(
         solve_ms=(time.perf_counter_ns() - start_ns) / 1e6,
         iterations=iterations,
         pitch_offset_rad=float(x[_PITCH]),
+        detail=detail,
     )
 
 

@@ -106,6 +106,9 @@ def build_solver_settings(cfg: RellocConfig) -> SolverSettings:
         lag_alpha=cfg.lag_alpha,
         lag_effective_fraction=cfg.lag_effective_fraction,
         pitch_offset_max_deg=cfg.pitch_offset_max_deg,
+        max_abs_tz_m=cfg.max_abs_tz_m,
+        max_range_m=cfg.max_range_m,
+        max_sigma_m=cfg.max_sigma_m,
     )
 
 
