@@ -136,3 +136,19 @@ def test_a_missing_array_an_unreadable_file_and_bad_flags_exit_2(
     for flag, value in (("--window-s", "-1"), ("--stride-s", "0"), ("--window-s", "nan")):
         assert evaluate(myo_config, str(rec), flag, value) == 2
         assert flag in capsys.readouterr().err
+
+
+def test_streaming_reports_each_session(
+    tmp_path: Path, myo_config: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rec = tmp_path / "rec.npz"
+    make_recording(rec)
+    assert evaluate(myo_config, str(rec), "--json", "--streaming") == 0
+    out = json.loads(capsys.readouterr().out)["streaming"]
+    assert [s["session"] for s in out["sessions"]] == [0, 1]
+    for s in out["sessions"]:
+        assert s["end_usable"] is True and s["end_error_m"] < 0.01
+        assert 3.0 <= s["first_usable_s"] < 12.0 and s["first_usable_error_m"] < 0.01
+    assert out["update_median_ms"] > 0.0
+    assert evaluate(myo_config, str(rec), "--streaming") == 0
+    assert "streaming session 1: first usable estimate after" in capsys.readouterr().out

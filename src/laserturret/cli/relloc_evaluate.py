@@ -16,13 +16,17 @@ import math
 import sys
 from typing import Any
 
+import numpy as np
+
 from laserturret.cli import EXIT_OK, EXIT_USAGE
 from laserturret.config import load_settings
 from laserturret.relloc.evaluate import (
     RecordingError,
+    StreamingSessionResult,
     WindowResult,
     evaluate_recording,
     load_recording,
+    stream_session,
     summarize,
 )
 from laserturret.runtime.compose import build_pointing, build_solver_settings
@@ -40,6 +44,8 @@ def register_evaluate(cmds: argparse._SubParsersAction[argparse.ArgumentParser])
                     help="window length in seconds; 0: whole sessions (default 5)")
     ev.add_argument("--stride-s", type=float, default=2.5, metavar="S",
                     help="a window starts every S seconds (default 2.5)")
+    ev.add_argument("--streaming", action="store_true",
+                    help="also run streaming relloc over each session (window: --window-s)")
     ev.set_defaults(func=_evaluate)
 
 
@@ -80,8 +86,15 @@ def _evaluate(args: argparse.Namespace) -> int:
         stride_s=args.stride_s, max_gap_s=settings.relloc.max_gap_s,
     )
     summary = summarize(results)
+    streams = [] if not args.streaming else [
+        stream_session(rec, build_pointing(settings.body, settings.pointing),
+                       build_solver_settings(settings.relloc), k, window_s=window_s or 5.0,
+                       max_gap_s=settings.relloc.max_gap_s)
+        for k in range(len(rec.sessions))
+    ]
     if args.json:
-        print(json.dumps({"recording": args.recording, **summary,
+        extra = {} if not args.streaming else {"streaming": _streaming_json(streams)}
+        print(json.dumps({"recording": args.recording, **summary, **extra,
                           "per_window": [_window_json(r) for r in results]}))
         return EXIT_OK
     print(f"{'session':>7} {'start s':>8} {'pairs':>5} {'ours m':>7} {'published m':>11} "
@@ -99,7 +112,35 @@ def _evaluate(args: argparse.Namespace) -> int:
               f"p90 {_fmt(s['pos_p90_m'])} m; yaw spread {s['yaw_spread_deg']:.2f} deg; "
               f"solve median {_fmt(s['solve_median_ms'])} ms, p90 {_fmt(s['solve_p90_ms'])} ms; "
               f"accepted {s['accepted']} of {summary['windows']}")
+    if args.streaming:
+        out = _streaming_json(streams)
+        for st in out["sessions"]:
+            first = ("never" if st["first_usable_s"] is None else
+                     f"after {st['first_usable_s']:.2f} s, "
+                     f"error {st['first_usable_error_m']:.3f} m")
+            print(f"streaming session {st['session']}: first usable estimate {first}; "
+                  f"at the end error {_fmt(st['end_error_m'])} m "
+                  f"({'usable' if st['end_usable'] else 'not usable'})")
+        print(f"streaming update median {_fmt(out['update_median_ms'])} ms, "
+              f"p90 {_fmt(out['update_p90_ms'])} ms")
     return EXIT_OK
+
+
+def _streaming_json(streams: list[StreamingSessionResult]) -> dict[str, Any]:
+    def num(v: float) -> float | None:
+        return round(v, 4) if math.isfinite(v) else None
+
+    ms = [m for st in streams for m in st.update_ms]
+    return {
+        "sessions": [{"session": st.session,
+                      "first_usable_s": None if st.first_usable_s is None
+                      else round(st.first_usable_s, 3),
+                      "first_usable_error_m": num(st.first_usable_error_m),
+                      "end_error_m": num(st.end_error_m), "end_usable": st.end_usable}
+                     for st in streams],
+        "update_median_ms": round(float(np.median(ms)), 3) if ms else None,
+        "update_p90_ms": round(float(np.percentile(ms, 90)), 3) if ms else None,
+    }
 
 
 def _fmt(v: object) -> str:

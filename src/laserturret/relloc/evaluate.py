@@ -30,6 +30,7 @@ from laserturret.geometry.pointing import PointingModel
 from laserturret.relloc.baseline import BaselineResult, solve_published
 from laserturret.relloc.pairing import NS_PER_S, PairingBuffer, PairSet
 from laserturret.relloc.solver import RellocResult, SolverSettings, solve_relloc
+from laserturret.relloc.streaming import StreamingRelloc
 
 FloatArray = NDArray[np.float64]
 
@@ -267,3 +268,53 @@ def summarize(results: list[WindowResult]) -> dict[str, object]:
                 for r in results if not r.ours.accepted]
     return {"windows": len(results), "accepted": len(accepted), "ours": ours,
             "baseline": base, "rejected": rejected}
+
+
+@dataclass(frozen=True, slots=True)
+class StreamingSessionResult:
+    """Streaming relloc over one session: when the first usable estimate came (seconds
+    from the session's start, None if never) and its error, the error of the estimate
+    at the session's end (m; NaN without one), and the warm update times (ms)."""
+
+    session: int
+    first_usable_s: float | None
+    first_usable_error_m: float
+    end_error_m: float
+    end_usable: bool
+    update_ms: list[float]
+
+
+def stream_session(
+    rec: Recording, model: PointingModel, settings: SolverSettings, session: int, *,
+    window_s: float = 5.0, max_gap_s: float = 0.1, fix_z_m: float | None = 0.0,
+) -> StreamingSessionResult:
+    """Push the session's pairs one by one through :class:`StreamingRelloc`, as the
+    daemon would, and score each estimate against the head marker seen so far."""
+    a, e = rec.sessions[session]
+    index = np.arange(a, e)
+    pairs = window_pairs(rec, model, index, max_gap_s)
+    stream = StreamingRelloc(settings, window_s=window_s, fix_z_m=fix_z_m,
+                             capacity=max(len(pairs) + 1, settings.min_pairs + 1))
+    t0 = float(rec.t_s[a])
+    first: tuple[float, float] | None = None
+    last = None
+    ms: list[float] = []
+    for k in range(len(pairs)):
+        est = stream.push(float(pairs.t_s[k]), pairs.origins[k], pairs.directions[k],
+                          pairs.dots[k])
+        if est is None or est.pose is None:
+            continue
+        if not est.cold:
+            ms.append(est.update_ms)
+        last = est
+        if est.usable and first is None:
+            upto = index[rec.t_s[index] <= est.t_s]
+            head = rec.head_xyz[upto, :2].mean(axis=0)
+            first = (est.t_s - t0, person_error_m(est.pose, head))
+    head_all = rec.head_xyz[index, :2].mean(axis=0)
+    end_err = math.nan if last is None or last.pose is None else person_error_m(last.pose,
+                                                                                head_all)
+    return StreamingSessionResult(
+        session, None if first is None else first[0],
+        math.nan if first is None else first[1], end_err,
+        bool(last is not None and last.usable), ms)

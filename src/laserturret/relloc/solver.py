@@ -134,6 +134,7 @@ class RellocResult:
     iterations: int
     pitch_offset_rad: float = 0.0
     detail: str = ""
+    correlation_pairs: float = 1.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -221,14 +222,18 @@ class _Problem:
         # A fixed orthonormal tangent basis of every ray direction: u1 horizontal (to
         # the left of the ray), u2 = d x u1 upward, so raising a ray by the pitch offset
         # is a rotation in the (d, u2) plane. A near-vertical ray takes any u1.
-        vertical = np.abs(directions[:, 2:3]) > 0.999
-        helper = np.where(vertical, [[1.0, 0.0, 0.0]], [[0.0, 0.0, 1.0]])
-        u1 = np.cross(helper, directions)
-        u1 /= np.linalg.norm(u1, axis=1, keepdims=True)
-        u2 = np.cross(directions, u1)
-        self._u1 = tuple(np.ascontiguousarray(u1[:, i]) for i in range(3))
-        self._u2 = tuple(np.ascontiguousarray(u2[:, i]) for i in range(3))
-        self._d = tuple(np.ascontiguousarray(directions[:, i]) for i in range(3))
+        # Written out per component: np.cross costs more than the arithmetic here.
+        dx, dy, dz = (np.ascontiguousarray(directions[:, i]) for i in range(3))
+        vertical = np.abs(dz) > 0.999
+        # z x d = (-dy, dx, 0); for a vertical ray x x d = (0, -dz, dy).
+        ax = np.where(vertical, 0.0, -dy)
+        ay = np.where(vertical, -dz, dx)
+        az = np.where(vertical, dy, 0.0)
+        r = 1.0 / np.sqrt(ax * ax + ay * ay + az * az)
+        ax, ay, az = ax * r, ay * r, az * r
+        self._u1 = (ax, ay, az)
+        self._u2 = (dy * az - dz * ay, dz * ax - dx * az, dx * ay - dy * ax)
+        self._d = (dx, dy, dz)
         self._o = tuple(np.ascontiguousarray(origins[:, i]) for i in range(3))
         self._p = tuple(np.ascontiguousarray(dots[:, i]) for i in range(3))
 
@@ -476,22 +481,25 @@ def _clean(
     if t is not None:
         ok &= np.isfinite(t)
     rejected = int(len(o) - ok.sum())
-    d = d[ok] / dn[ok, None]
-    o, p = o[ok], p[ok]
-    if t is not None:
-        t = t[ok]
+    if rejected:
+        d = d[ok] / dn[ok, None]
+        o, p = o[ok], p[ok]
+        t = None if t is None else t[ok]
+    else:
+        d = d / dn[:, None]
+    if t is not None and len(t) > 1 and not bool((t[1:] >= t[:-1]).all()):
         order = np.argsort(t, kind="stable")
         o, d, p, t = o[order], d[order], p[order], t[order]
     return o, d, p, t, rejected
 
 
-def _span_deg(prob: _Problem, x: FloatArray) -> float:
-    """Angular extent of the fitted dots seen from the ray origins (degrees).
+def _span_deg(q: FloatArray) -> float:
+    """Angular extent of the fitted dots seen from the ray origins (degrees), from
+    ``q`` ``(N, 3)``, the vectors from each origin to its transformed dot.
 
     Twice the 95th-percentile angle from the mean direction: robust to a few stray
     pairs, and equal to the full angle for a symmetric spread.
     """
-    q = prob.q_vectors(x)
     u = q / np.linalg.norm(q, axis=1, keepdims=True)
     mean = u.mean(axis=0)
     norm = float(np.linalg.norm(mean))
@@ -581,6 +589,61 @@ def solve_relloc(
     return _result(prob, best, cfg, rejected, iterations, start_ns)
 
 
+def refine_relloc(
+    origins: ArrayLike,
+    directions: ArrayLike,
+    dots: ArrayLike,
+    t_s: ArrayLike | None,
+    start: RellocResult,
+    *,
+    settings: SolverSettings,
+    fix_z_m: float | None = None,
+    max_iterations: int = 2,
+    reuse_correlation: bool = False,
+) -> RellocResult:
+    """A few Levenberg-Marquardt iterations from ``start`` on (new) pairs: the warm
+    update of streaming relloc.
+
+    Same inputs and frames as :func:`solve_relloc`, and the same quality checks and
+    reasons, so whatever this accepts the batch rules accept. No yaw grid and no lag
+    search: the lag and (with tz free) the pitch offset stay at ``start``'s values;
+    the pose and, with tz held, the pitch offset are refined. ``reuse_correlation``
+    takes the errors' correlation time (for the sigmas) from ``start`` instead of
+    measuring it again: it changes slowly from one pair to the next.
+
+    Raises:
+        RellocError: arrays of the wrong shape or length, or ``start`` has no pose.
+    """
+    cfg = settings
+    start_ns = time.perf_counter_ns()
+    if start.pose is None:
+        raise RellocError("refine_relloc needs a start with a pose")
+    o, d, p, t, rejected = _clean(origins, directions, dots, t_s)
+    n = len(o)
+    if n < max(cfg.min_pairs, 5):
+        return RellocResult(None, math.nan, False, RellocReason.TOO_FEW_PAIRS, n, rejected, 0,
+                            0.0, math.nan, math.nan, math.nan, 0.0,
+                            (time.perf_counter_ns() - start_ns) / 1e6, 0)
+    lag = start.lag_s
+    path = _Path.build(t, p) if lag != 0.0 and t is not None else None
+    if path is None:
+        lag = 0.0
+    prob = _Problem(o, d, p, t, path, cfg.loss, math.radians(cfg.loss_scale_deg))
+    pose = start.pose
+    z = pose.tz if fix_z_m is None else fix_z_m
+    x0 = np.array([pose.tx, pose.ty, z, pose.yaw, lag, start.pitch_offset_rad])
+    free = [_TX, _TY, _YAW] if fix_z_m is not None else [_TX, _TY, _TZ, _YAW]
+    pitch_max = math.radians(cfg.pitch_offset_max_deg) if fix_z_m is not None else 0.0
+    if pitch_max > 0.0:
+        free.append(_PITCH)
+    else:
+        x0[_PITCH] = 0.0
+    fit = _levenberg_marquardt(prob, x0, free, (cfg.lag_min_s, cfg.lag_max_s), max_iterations,
+                               pitch_max_rad=pitch_max)
+    return _result(prob, fit, cfg, rejected, fit.iterations, start_ns,
+                   start.correlation_pairs if reuse_correlation else None)
+
+
 def _fit_lag(
     prob: _Problem, fit0: _Fit, bounds: tuple[float, float], cfg: SolverSettings,
     pitch_max_rad: float,
@@ -607,20 +670,22 @@ def _correlation_time(prob: _Problem, fit: _Fit) -> float:
     """
     a, b = prob.tangent_errors(fit.x)
     w = fit.weights
-    taus = []
     n = len(a)
-    for e in (a, b):
-        v = w * (e - float((w * e).sum() / max(float(w.sum()), 1e-300)))
-        spec = np.fft.rfft(v, 2 * n)
-        ac = np.fft.irfft(spec * np.conj(spec))[:n]
-        if ac[0] <= 0.0:
+    e = np.vstack((a, b))
+    v = w * (e - (e @ w)[:, None] / max(float(w.sum()), 1e-300))
+    # Both components in one transform pair (zero-padded: no wrap-around).
+    spec = np.fft.rfft(v, 2 * n, axis=1)
+    ac = np.fft.irfft(spec * np.conj(spec), axis=1)[:, : n // 2]
+    taus = []
+    for row in ac:
+        if row[0] <= 0.0:
             taus.append(1.0)
             continue
-        rho = ac[1 : n // 2] / ac[0]
+        rho = row[1:] / row[0]
         stop = np.flatnonzero(rho <= 0.0)
         k = int(stop[0]) if len(stop) else len(rho)
         taus.append(1.0 + 2.0 * float(rho[:k].sum()))
-    return max(float(np.mean(taus)), 1.0)
+    return max(0.5 * (taus[0] + taus[1]), 1.0)
 
 
 def _significant(fit0: _Fit, fit1: _Fit, alpha: float, effective_fraction: float) -> bool:
@@ -650,7 +715,9 @@ _LAG_EDGE_S = 1e-3
 _PITCH_EDGE_RAD = 1e-4
 
 
-def _implausible(prob: _Problem, fit: _Fit, cfg: SolverSettings) -> tuple[RellocReason, str] | None:
+def _implausible(
+    prob: _Problem, fit: _Fit, q: FloatArray, cfg: SolverSettings
+) -> tuple[RellocReason, str] | None:
     """Why the fit cannot be physical, if it cannot: ``base_frame`` and
     ``human_footprint`` both stand on the floor, the person points within range, and
     a lag or pitch offset pinned at its bound means the truth lies outside the range."""
@@ -661,7 +728,6 @@ def _implausible(prob: _Problem, fit: _Fit, cfg: SolverSettings) -> tuple[Relloc
         return RellocReason.IMPLAUSIBLE_POSE, (
             f"tz {tz:.2f} m: the turret frame {abs(tz):.2f} m {where} "
             f"(at most {cfg.max_abs_tz_m} m)")
-    q = prob.q_vectors(x)
     dots = q + prob.o
     far = float(np.percentile(np.hypot(dots[:, 0], dots[:, 1]), 95.0))
     if far > cfg.max_range_m:
@@ -683,7 +749,7 @@ def _implausible(prob: _Problem, fit: _Fit, cfg: SolverSettings) -> tuple[Relloc
 
 def _result(
     prob: _Problem, fit: _Fit, cfg: SolverSettings, rejected: int, iterations: int,
-    start_ns: int,
+    start_ns: int, correlation_pairs: float | None = None,
 ) -> RellocResult:
     x = fit.x
     th = fit.angles
@@ -691,6 +757,7 @@ def _result(
     free = fit.free
     h = fit.h
     sig = {j: math.nan for j in (_TX, _TY, _YAW)}
+    measured = math.nan
     degenerate = not np.all(np.isfinite(h)) or np.linalg.cond(h) > _MAX_CONDITION
     if not degenerate:
         # The Gauss-Newton covariance s2 H^-1 counts every error component as
@@ -698,15 +765,17 @@ def _result(
         # only 1/tau as many independent ones and the variance is tau times larger.
         # tau is at least 1/lag_effective_fraction, the count the F-tests use.
         w = fit.weights
-        tau = max(_correlation_time(prob, fit), 1.0 / cfg.lag_effective_fraction)
+        measured = _correlation_time(prob, fit) if correlation_pairs is None else correlation_pairs
+        tau = max(measured, 1.0 / cfg.lag_effective_fraction)
         dof = max(2.0 * float(w.sum()) / tau - len(free), 1.0)
         s2 = float((w * th * th).sum()) / tau / dof
         cov = s2 * tau * np.linalg.inv(h)
         for j in sig:
             sig[j] = math.sqrt(max(float(cov[free.index(j), free.index(j)]), 0.0))
-    span = _span_deg(prob, x)
+    q = prob.q_vectors(x)
+    span = _span_deg(q)
     detail = ""
-    implausible = None if degenerate else _implausible(prob, fit, cfg)
+    implausible = None if degenerate else _implausible(prob, fit, q, cfg)
     if degenerate or span < cfg.min_span_deg:
         reason = RellocReason.DEGENERATE_GEOMETRY
         detail = f"span {span:.1f} deg (minimum {cfg.min_span_deg} deg)"
@@ -740,6 +809,7 @@ def _result(
         iterations=iterations,
         pitch_offset_rad=float(x[_PITCH]),
         detail=detail,
+        correlation_pairs=measured if math.isfinite(measured) else 1.0,
     )
 
 

@@ -1,0 +1,185 @@
+"""Streaming relloc (IROS 2018 sec. III): an estimate over a sliding window, per pair.
+
+The daemon pushes one pair per tick (a ray in ``human_footprint``, the dot in
+``base_frame``, the ray's time in seconds) and gets the current estimate back. The
+first estimate is a full :func:`solve_relloc` once the window holds ``min_pairs``
+pairs (the yaw grid and the lag search: a few milliseconds, once); every later
+update is warm-started from the last estimate (:func:`refine_relloc`, a couple of
+Levenberg-Marquardt iterations on the current window, well under a millisecond).
+The batch solve runs again when the warm fit fails the batch rules for
+``resolve_after`` updates in a row (the person moved, or the start was wrong).
+
+An estimate is *usable* when the batch rules accept it (the same code:
+:func:`refine_relloc` and :func:`solve_relloc` share the checks) and, on top,
+its position sigma is below ``usable_sigma_m`` and its residual below
+``usable_residual_deg``: so nothing the batch rules reject is ever declared usable.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from laserturret.geometry.frames import Pose4
+from laserturret.relloc.pairing import Vec3Like
+from laserturret.relloc.solver import (
+    RellocReason,
+    RellocResult,
+    SolverSettings,
+    refine_relloc,
+    solve_relloc,
+)
+
+FloatArray = NDArray[np.float64]
+
+#: Warm updates in a row that fail the batch rules before the batch solve runs again.
+RESOLVE_AFTER = 25
+#: The errors' correlation time (for the sigmas) is measured again every this many
+#: updates (0.2 s at 50 Hz); in between the last value holds: it changes slowly.
+CORRELATION_EVERY = 10
+
+
+@dataclass(frozen=True, slots=True)
+class StreamingEstimate:
+    """The estimate after one push.
+
+    ``pose`` is the pose of ``base_frame`` in ``human_footprint`` (as
+    :class:`RellocResult`); ``usable`` says whether the daemon may act on it;
+    ``result`` holds every quality field and the reason; ``update_ms`` is what this
+    push cost; ``cold`` is True when it ran the full batch solve.
+    """
+
+    t_s: float
+    pose: Pose4 | None
+    usable: bool
+    result: RellocResult
+    update_ms: float
+    cold: bool
+
+
+def path_flatness(dots: FloatArray) -> float:
+    """How far the dots ``(N, 3)`` spread in a second direction: the second singular
+    value of the centred dots over the first (0 for a straight segment; the relloc
+    infinity shape of listing B.6 gives 0.41, a triangle about 0.5)."""
+    sv = np.linalg.svd(dots - dots.mean(axis=0), compute_uv=False)
+    return float(sv[1] / sv[0]) if sv[0] > 0.0 else 0.0
+
+
+class StreamingRelloc:
+    """A sliding-window relloc estimator, updated per pair.
+
+    Not thread-safe: push from one thread. Memory is bounded: the window lives in
+    preallocated arrays of ``capacity`` pairs (the oldest pairs beyond ``window_s``
+    or ``capacity`` are dropped).
+    """
+
+    def __init__(
+        self,
+        settings: SolverSettings,
+        *,
+        window_s: float = 5.0,
+        fix_z_m: float | None = 0.0,
+        usable_sigma_m: float = 0.15,
+        usable_residual_deg: float = 5.0,
+        usable_min_s: float = 3.0,
+        usable_min_flatness: float = 0.35,
+        capacity: int = 1024,
+        iterations: int = 1,
+    ) -> None:
+        if not window_s > 0.0:
+            raise ValueError("window_s must be positive")
+        if capacity < max(settings.min_pairs, 5):
+            raise ValueError("capacity must hold at least min_pairs pairs")
+        self._settings = settings
+        self._window_s = window_s
+        self._fix_z_m = fix_z_m
+        self._usable_sigma_m = usable_sigma_m
+        self._usable_residual_deg = usable_residual_deg
+        self._usable_min_s = usable_min_s
+        self._usable_min_flatness = usable_min_flatness
+        self._iterations = iterations
+        self._t = np.zeros(capacity)
+        self._data = np.zeros((capacity, 9))
+        self._start = 0
+        self._end = 0
+        self._last: RellocResult | None = None
+        self._failures = 0
+        self._since_tau = 0
+
+    def __len__(self) -> int:
+        return self._end - self._start
+
+    def reset(self) -> None:
+        """Forget the window and the estimate (a new session)."""
+        self._start = self._end = 0
+        self._last = None
+        self._failures = 0
+
+    def push(
+        self, t_s: float, origin: Vec3Like, direction: Vec3Like, dot: Vec3Like
+    ) -> StreamingEstimate | None:
+        """Add a pair (times must not go backwards) and update the estimate.
+
+        Returns None while the window holds fewer than ``min_pairs`` pairs, or if the
+        pair is refused (a non-finite value, a zero direction, a time going back).
+        """
+        t0 = time.perf_counter_ns()
+        row = (float(origin[0]), float(origin[1]), float(origin[2]),
+               float(direction[0]), float(direction[1]), float(direction[2]),
+               float(dot[0]), float(dot[1]), float(dot[2]))
+        if not (math.isfinite(t_s) and all(math.isfinite(v) for v in row)) or (
+            row[3] * row[3] + row[4] * row[4] + row[5] * row[5] == 0.0
+        ) or (len(self) and t_s < self._t[self._end - 1]):
+            return None
+        self._append(t_s, row)
+        if len(self) < max(self._settings.min_pairs, 5):
+            return None
+        t = self._t[self._start:self._end]
+        w = self._data[self._start:self._end]
+        cold = self._last is None or self._last.pose is None
+        if not cold:
+            assert self._last is not None
+            self._since_tau += 1
+            fresh = self._since_tau >= CORRELATION_EVERY
+            if fresh:
+                self._since_tau = 0
+            result = refine_relloc(w[:, :3], w[:, 3:6], w[:, 6:], t, self._last,
+                                   settings=self._settings, fix_z_m=self._fix_z_m,
+                                   max_iterations=self._iterations,
+                                   reuse_correlation=not fresh)
+            self._failures = 0 if result.accepted else self._failures + 1
+            cold = self._failures >= RESOLVE_AFTER
+        if cold:
+            result = solve_relloc(w[:, :3], w[:, 3:6], w[:, 6:], t, settings=self._settings,
+                                  fix_z_m=self._fix_z_m)
+            self._failures = 0
+        self._last = result
+        usable = (result.accepted and result.residual_deg < self._usable_residual_deg
+                  and max(result.sigma_tx_m, result.sigma_ty_m) < self._usable_sigma_m
+                  and float(t[-1] - t[0]) >= self._usable_min_s
+                  and path_flatness(w[:, 6:]) >= self._usable_min_flatness)
+        return StreamingEstimate(t_s, result.pose, usable, result,
+                                 (time.perf_counter_ns() - t0) / 1e6, cold)
+
+    def _append(self, t_s: float, row: tuple[float, ...]) -> None:
+        cap = len(self._t)
+        if self._end == cap:  # compact: move the live window to the front
+            n = len(self)
+            self._t[:n] = self._t[self._start:self._end]
+            self._data[:n] = self._data[self._start:self._end]
+            self._start, self._end = 0, n
+            if n == cap:
+                self._start = 1
+        self._t[self._end] = t_s
+        self._data[self._end] = row
+        self._end += 1
+        cutoff = t_s - self._window_s
+        while self._t[self._start] < cutoff:
+            self._start += 1
+
+
+__all__ = ["RellocReason", "StreamingEstimate", "StreamingRelloc"]
