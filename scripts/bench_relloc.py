@@ -26,20 +26,51 @@ import json
 import math
 import os
 import platform
+from pathlib import Path
 
 import numpy as np
 
 from laserturret.config.relloc import RellocConfig
 from laserturret.geometry.frames import wrap_angle
+from laserturret.geometry.pointing import BodyMeasures, PointingModel
 from laserturret.relloc.baseline import PUBLISHED_THRESHOLD_DEG, solve_published
+from laserturret.relloc.evaluate import evaluate_recording, load_recording, summarize
 from laserturret.relloc.participant import ParticipantParams, SimulatedRun, simulate_run
 from laserturret.relloc.solver import solve_relloc
+from laserturret.relloc.streaming import StreamingRelloc
 from laserturret.runtime.compose import build_solver_settings
 
 #: The default ``[relloc]`` settings.
 SETTINGS = build_solver_settings(RellocConfig())
 
-CONDITIONS = ((0.0, 2.0, 0.0), (0.25, 2.0, 0.0), (0.25, 4.0, 0.05))
+#: The round-1 conditions (white noise 2 or 4 deg, a 1 deg bias drifting over ~6 s, no
+#: vertical offset), kept so results compare across rounds, then the person the real
+#: recording shows (the participant's defaults: no lag, a 6 deg vertical offset, a
+#: slow 1 deg error), standing still and trailing by 0.25 s.
+CONDITIONS: tuple[tuple[str, ParticipantParams], ...] = (
+    ("lag 0, noise 2", ParticipantParams(lag_s=0.0, noise_deg=2.0, bias_period_s=6.0)),
+    ("lag 0.25, noise 2", ParticipantParams(lag_s=0.25, noise_deg=2.0, bias_period_s=6.0)),
+    ("lag 0.25, noise 4, 5 % glances",
+     ParticipantParams(lag_s=0.25, noise_deg=4.0, bias_period_s=6.0, glance_fraction=0.05)),
+    ("like the real recording", ParticipantParams(pitch_offset_deg=6.0)),
+    ("like the real recording, lag 0.25", ParticipantParams(lag_s=0.25, pitch_offset_deg=6.0)),
+)
+#: The real recording, when present (users do not have it): by --recording, else this
+#: environment variable, else the shared data next to the repository.
+RECORDING_ENV = "LASERTURRET_RELLOC_RECORDING"
+DEFAULT_RECORDING = (Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
+                     / "iros2018_relloc_triangle.npz")
+#: A Myo on the upper arm (the arm along the sensor's -x), the published body: eyes
+#: 1.70 m, shoulder 1.47 m on the body axis, arm 0.70 m; and the upper-arm ray (from
+#: the shoulder along the upper arm: eye height = shoulder height).
+MYO_MODELS = {
+    "eye-finger": PointingModel(BodyMeasures(1.70, 1.47, 0.0, 0.52, 0.18),
+                                arm_axis=(-1.0, 0.0, 0.0)),
+    "upper-arm": PointingModel(BodyMeasures(1.47, 1.47, 0.0, 0.52, 0.18),
+                               arm_axis=(-1.0, 0.0, 0.0)),
+}
+#: Simulated runs pushed pair by pair through streaming relloc for its update time.
+STREAMING_RUNS = 20
 
 
 def baseline(run: SimulatedRun) -> tuple[np.ndarray, float, float]:
@@ -62,57 +93,96 @@ def summary(
     }
 
 
+def simulated(name: str, params: ParticipantParams, runs: int, seed: int,
+              n_pairs: list[int]) -> dict[str, object]:
+    rows: dict[str, tuple[list[float], list[float], list[float], list[bool]]] = {
+        k: ([], [], [], []) for k in ("ours", "baseline", "ours_free_z")
+    }
+    lags: list[float] = []
+    for i in range(runs):
+        run = simulate_run(seed + i, params=params)
+        truth = run.true_pose
+        pr = run.pairs
+        n_pairs.append(len(pr))
+        for key, fix_z in (("ours", 0.0), ("ours_free_z", None)):
+            gc.collect()  # the simulation's garbage is not the solver's time
+            r = solve_relloc(pr.origins, pr.directions, pr.dots, pr.t_s, fix_z_m=fix_z,
+                             settings=SETTINGS)
+            assert r.pose is not None
+            rows[key][0].append(math.hypot(r.pose.tx - truth.tx, r.pose.ty - truth.ty))
+            rows[key][1].append(abs(math.degrees(wrap_angle(r.pose.yaw - truth.yaw))))
+            rows[key][2].append(r.solve_ms)
+            rows[key][3].append(r.accepted)
+            if key == "ours":
+                lags.append(r.lag_s)
+        gc.collect()
+        x, resid, ms = baseline(run)
+        rows["baseline"][0].append(math.hypot(x[0] - truth.tx, x[1] - truth.ty))
+        rows["baseline"][1].append(abs(math.degrees(wrap_angle(float(x[3]) - truth.yaw))))
+        rows["baseline"][2].append(ms)
+        rows["baseline"][3].append(resid < PUBLISHED_THRESHOLD_DEG)
+    entry: dict[str, object] = {
+        "condition": name, "lag_s": params.lag_s, "noise_deg": params.noise_deg,
+        "bias_deg": params.bias_deg, "bias_period_s": params.bias_period_s,
+        "pitch_offset_deg": params.pitch_offset_deg, "glances": params.glance_fraction,
+    }
+    for key, vals in rows.items():
+        entry[key] = summary(*vals)
+    lag_err = np.abs(np.asarray(lags) - params.lag_s)
+    entry["ours"]["lag_median_s"] = round(float(np.median(lags)), 4)  # type: ignore[index]
+    entry["ours"]["lag_p90_abs_error_s"] = round(float(np.percentile(lag_err, 90)), 4)  # type: ignore[index]
+    return entry
+
+
+def real(path: Path) -> list[dict[str, object]]:
+    """The real recording through ``relloc evaluate``'s chain, per ray model."""
+    rec = load_recording(path)
+    out: list[dict[str, object]] = []
+    for name, model in MYO_MODELS.items():
+        s = summarize(evaluate_recording(rec, model, SETTINGS))
+        out.append({"condition": f"real recording, {name} rays", "recording": path.name,
+                    "windows": s["windows"], "accepted": s["accepted"], "ours": s["ours"],
+                    "baseline": s["baseline"]})
+    return out
+
+
+def streaming_update_ms(seed: int) -> list[float]:
+    """Warm update times of streaming relloc over simulated 50 Hz runs (5 s window)."""
+    ms: list[float] = []
+    for i in range(STREAMING_RUNS):
+        pr = simulate_run(seed + i, params=ParticipantParams(pitch_offset_deg=6.0)).pairs
+        stream = StreamingRelloc(SETTINGS)
+        gc.collect()
+        for k in range(len(pr)):
+            est = stream.push(float(pr.t_s[k]), pr.origins[k], pr.directions[k], pr.dots[k])
+            if est is not None and not est.cold:
+                ms.append(est.update_ms)
+    return ms
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=200, help="runs per condition (default 200)")
     parser.add_argument("--seed", type=int, default=0, help="first seed (default 0)")
+    parser.add_argument("--recording", type=Path, default=None,
+                        help=f"real recording (default ${RECORDING_ENV}, else {DEFAULT_RECORDING})")
     args = parser.parse_args()
-    params = ParticipantParams()
-    out = []
     n_pairs: list[int] = []
-    for lag, noise, glances in CONDITIONS:
-        rows: dict[str, tuple[list[float], list[float], list[float], list[bool]]] = {
-            k: ([], [], [], []) for k in ("ours", "baseline", "ours_free_z")
-        }
-        lags: list[float] = []
-        for i in range(args.runs):
-            run = simulate_run(
-                args.seed + i,
-                params=ParticipantParams(lag_s=lag, noise_deg=noise, glance_fraction=glances,
-                                         bias_deg=params.bias_deg),
-            )
-            truth = run.true_pose
-            pr = run.pairs
-            n_pairs.append(len(pr))
-            for key, fix_z in (("ours", 0.0), ("ours_free_z", None)):
-                gc.collect()  # the simulation's garbage is not the solver's time
-                r = solve_relloc(pr.origins, pr.directions, pr.dots, pr.t_s, fix_z_m=fix_z,
-                                 settings=SETTINGS)
-                assert r.pose is not None
-                rows[key][0].append(math.hypot(r.pose.tx - truth.tx, r.pose.ty - truth.ty))
-                rows[key][1].append(abs(math.degrees(wrap_angle(r.pose.yaw - truth.yaw))))
-                rows[key][2].append(r.solve_ms)
-                rows[key][3].append(r.accepted)
-                if key == "ours":
-                    lags.append(r.lag_s)
-            gc.collect()
-            x, resid, ms = baseline(run)
-            rows["baseline"][0].append(math.hypot(x[0] - truth.tx, x[1] - truth.ty))
-            rows["baseline"][1].append(abs(math.degrees(wrap_angle(float(x[3]) - truth.yaw))))
-            rows["baseline"][2].append(ms)
-            rows["baseline"][3].append(resid < PUBLISHED_THRESHOLD_DEG)
-        entry: dict[str, object] = {"lag_s": lag, "noise_deg": noise, "glances": glances}
-        for key, vals in rows.items():
-            entry[key] = summary(*vals)
-        lag_err = np.abs(np.asarray(lags) - lag)
-        entry["ours"]["lag_median_s"] = round(float(np.median(lags)), 4)  # type: ignore[index]
-        entry["ours"]["lag_p90_abs_error_s"] = round(float(np.percentile(lag_err, 90)), 4)  # type: ignore[index]
-        out.append(entry)
+    out = [simulated(name, params, args.runs, args.seed, n_pairs) for name, params in CONDITIONS]
+    path = args.recording or Path(os.environ.get(RECORDING_ENV, DEFAULT_RECORDING))
+    skipped = None
+    if path.is_file():
+        out.extend(real(path))
+    else:
+        skipped = f"{path}: not found, real-recording condition skipped"
+    ms = streaming_update_ms(args.seed)
     print(json.dumps({
         "conditions": out,
+        "real_recording_skipped": skipped,
         "runs_per_condition": args.runs,
         "pairs_per_run_median": int(np.median(n_pairs)),
-        "bias_deg": params.bias_deg,
+        "streaming_update_median_ms": round(float(np.median(ms)), 3),
+        "streaming_update_p90_ms": round(float(np.percentile(ms, 90)), 3),
         "machine": {"cpus": os.cpu_count(), "load_1min": round(os.getloadavg()[0], 2),
                     "python": platform.python_version()},
     }))

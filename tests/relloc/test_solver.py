@@ -125,7 +125,8 @@ def test_known_lag_is_recovered_exactly_without_noise() -> None:
 def test_lag_recovered_from_noisy_participant(lag_s: float) -> None:
     errors, blind = [], []
     for seed in range(6):
-        run = simulate_run(seed, params=ParticipantParams(lag_s=lag_s, noise_deg=2.0))
+        run = simulate_run(seed, params=ParticipantParams(lag_s=lag_s, noise_deg=2.0,
+                                                          bias_period_s=6.0))
         r = solve_run(run)
         assert r.lag_s == pytest.approx(lag_s, abs=0.05)
         errors.append(pos_error(r, run.true_pose))
@@ -160,7 +161,8 @@ def test_a_lag_chosen_by_the_residual_alone_overfits_the_f_test_keeps_zero(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     """True lag 0 and a slowly drifting bias (which a lag can partly mimic)."""
-    runs = [simulate_run(seed, params=ParticipantParams(lag_s=0.0, noise_deg=2.0, bias_deg=3.0))
+    runs = [simulate_run(seed, params=ParticipantParams(lag_s=0.0, noise_deg=2.0, bias_deg=3.0,
+                                                        bias_period_s=6.0))
             for seed in range(12)]
     tested = [solve_run(run) for run in runs]
     monkeypatch.setattr(  # keep the lag whenever it lowers the mean angle at all
@@ -344,7 +346,8 @@ def test_each_plausibility_rule_names_its_reason() -> None:
     far = solve_relloc(o, d, p, t, fix_z_m=0.0, settings=near)
     assert far.reason is RellocReason.IMPLAUSIBLE_POSE and "pointing range" in far.detail
     short = replace(SETTINGS, lag_max_s=0.15)
-    trailing = simulate_run(1, params=ParticipantParams(lag_s=0.3))
+    trailing = simulate_run(1, params=ParticipantParams(lag_s=0.3, noise_deg=2.0,
+                                                        bias_period_s=6.0))
     edge = solve_run(trailing, fix_z_m=0.0, settings=short)
     assert edge.reason is RellocReason.AT_LIMIT and "lag" in edge.detail
     strict = replace(SETTINGS, max_sigma_m=1e-9)
