@@ -24,6 +24,7 @@ from laserturret.relloc.participant import (
     simulate_run,
 )
 from laserturret.relloc.solver import RellocReason, RellocResult, SolverSettings
+from laserturret.relloc.solver import refine_relloc as _refine
 from laserturret.relloc.solver import solve_relloc as _solve_relloc
 from laserturret.relloc.solver import submit_solve as _submit_solve
 from laserturret.runtime.compose import build_solver_settings
@@ -387,3 +388,17 @@ def test_sigmas_cover_about_two_thirds_of_simulated_errors() -> None:
               abs(r.pose.ty - run.true_pose.ty) / r.sigma_ty_m]
     within = float(np.mean(np.asarray(z) < 1.0))
     assert 0.4 <= within <= 0.9
+
+
+def test_refine_from_a_nearby_pose_converges_and_needs_a_pose() -> None:
+    truth = pose_from_stand(3.0, -1.0, 0.4)
+    o, d, p, t = exact_pairs(truth)
+    start = solve_relloc(o, d, p, t, fix_z_m=0.0)
+    assert start.pose is not None
+    nudged = replace(start, pose=Pose4(start.pose.tx + 0.05, start.pose.ty - 0.05, 0.0,
+                                       start.pose.yaw + 0.01))
+    r = _refine(o, d, p, t, nudged, settings=SETTINGS, fix_z_m=0.0, max_iterations=20)
+    assert r.accepted and pos_error(r, truth) < 1e-4
+    empty = replace(start, pose=None)
+    with pytest.raises(RellocError, match="needs a start with a pose"):
+        _refine(o, d, p, t, empty, settings=SETTINGS, fix_z_m=0.0)

@@ -27,7 +27,6 @@ from numpy.typing import NDArray
 from laserturret.geometry.frames import Pose4
 from laserturret.relloc.pairing import Vec3Like
 from laserturret.relloc.solver import (
-    RellocReason,
     RellocResult,
     SolverSettings,
     refine_relloc,
@@ -180,6 +179,3 @@ class StreamingRelloc:
         cutoff = t_s - self._window_s
         while self._t[self._start] < cutoff:
             self._start += 1
-
-
-__all__ = ["RellocReason", "StreamingEstimate", "StreamingRelloc"]
