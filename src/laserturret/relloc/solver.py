@@ -18,11 +18,18 @@ What differs from the published method (BFGS, numeric gradients, zero start):
   of the angle cost, so the minimum found is that of the angle cost.
 * **A robust loss** (Cauchy or soft-L1 on the angle, scale from config) so glances
   away cannot drag the pose.
-* **The lag** between the dot and the arm as a fifth parameter (the dot path is
+* **A per-person vertical pointing offset** (with tz held): every ray raised by one
+  fitted angle, as real people point a few degrees off what they look at.
+* **The lag** between the dot and the arm as a further parameter (the dot path is
   re-interpolated at ``t - lag`` with a C1 cubic Hermite spline, so the derivative is
-  exact), kept only if it passes an F-test against the lag-0 fit.
-* **Quality**: mean angle, standard deviations from the Gauss-Newton covariance,
-  pairs used/rejected/outliers, and an accept/reject reason.
+  exact), kept only if it passes an F-test against the lag-0 fit that counts only
+  the independent errors (the residual's correlation time).
+* **Quality**: mean angle, standard deviations from the Gauss-Newton covariance
+  inflated by the correlation time, pairs used/rejected/outliers, and an
+  accept/reject reason, physically implausible poses included.
+
+:func:`refine_relloc` is the warm update of streaming relloc: a few iterations from
+a previous estimate, with the same checks.
 """
 
 from __future__ import annotations
@@ -48,7 +55,6 @@ FloatArray = NDArray[np.float64]
 # Parameter layout of the full vector; a mask selects the free ones. _PITCH is the
 # person's vertical pointing offset: every ray is raised by it (radians).
 _TX, _TY, _TZ, _YAW, _LAG, _PITCH = range(6)
-_N_PARAMS = 6
 
 # LM damping: start small (the grid start is near the optimum); grow fast on a failed
 # step, shrink on success; give up when the damping makes steps vanish.
@@ -114,8 +120,10 @@ class RellocResult:
     were too few pairs to try). ``residual_deg`` is eq. 1.20, the mean angle over all
     used pairs. ``lag_s`` is how long the arm trails the dot (negative: leads),
     relative to the times the pairs were built with; 0 unless the lag passed the
-    test. Sigmas come from the Gauss-Newton covariance of the fit (they assume
-    independent errors, so they are optimistic for slowly drifting ones).
+    test. Sigmas come from the Gauss-Newton covariance of the fit, inflated by the
+    residual's correlation time (``correlation_pairs``, in pairs). ``pitch_offset_rad``
+    is how far every ray was raised (0 unless tz is held); ``detail`` gives the
+    numbers behind a rejection.
     """
 
     pose: Pose4 | None
@@ -529,7 +537,9 @@ def solve_relloc(
         t_s: ``(N,)`` ray times (seconds); needed to estimate the lag.
         settings: solver and acceptance settings (the composition root builds them
             from ``[relloc]``).
-        fix_z_m: hold ``tz`` at this value (both frames on the floor: 0).
+        fix_z_m: hold ``tz`` at this value (both frames on the floor: 0); the
+            person's vertical pointing offset is then estimated too (within
+            ``pitch_offset_max_deg``).
         estimate_lag: try the lag within the configured range (needs ``t_s``).
         dot_path: ``(times (M,), dots (M, 3))`` to re-interpolate the dot at
             ``t - lag``; default: the paired dots themselves at ``t_s``.
