@@ -324,8 +324,9 @@ def test_identical_dots_and_rays_are_degenerate() -> None:
 @pytest.mark.parametrize("seed", [0, 1, 3])
 def test_a_lag_far_outside_its_range_is_rejected_not_accepted_metres_off(seed: int) -> None:
     """Issue 10: ``relloc simulate --seed 0 --lag 2.5`` then ``solve`` was accepted with
-    the turret 3.9 m under the floor; tz free (as the CLI solves) and tz held."""
-    run = simulate_run(seed, params=ParticipantParams(lag_s=2.5))
+    the turret 3.9 m under the floor; tz free (as the CLI solves) and tz held. The
+    parameters are the ones ``relloc simulate --lag 2.5`` uses."""
+    run = simulate_run(seed, params=ParticipantParams(lag_s=2.5, noise_deg=2.0))
     free = solve_run(run)
     held = solve_run(run, fix_z_m=0.0)
     for r in (free, held):
