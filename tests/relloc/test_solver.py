@@ -403,3 +403,9 @@ def test_refine_from_a_nearby_pose_converges_and_needs_a_pose() -> None:
     empty = replace(start, pose=None)
     with pytest.raises(RellocError, match="needs a start with a pose"):
         _refine(o, d, p, t, empty, settings=SETTINGS, fix_z_m=0.0)
+
+
+@pytest.mark.parametrize("n", [1, 2, 5, 249, 1000])
+def test_the_fast_95th_percentile_equals_numpys(n: int) -> None:
+    v = np.random.default_rng(n).normal(size=n)
+    assert solver_module._p95(v) == pytest.approx(float(np.percentile(v, 95.0)), abs=1e-12)

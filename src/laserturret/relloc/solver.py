@@ -501,6 +501,16 @@ def _clean(
     return o, d, p, t, rejected
 
 
+def _p95(v: FloatArray) -> float:
+    """``np.percentile(v, 95)`` (linear interpolation) by partial sort: a fraction of
+    the call overhead, which dominates on a few hundred values."""
+    pos = 0.95 * (len(v) - 1)
+    lo = int(pos)
+    hi = min(lo + 1, len(v) - 1)
+    part = np.partition(v, (lo, hi))
+    return float(part[lo] + (pos - lo) * (part[hi] - part[lo]))
+
+
 def _span_deg(q: FloatArray) -> float:
     """Angular extent of the fitted dots seen from the ray origins (degrees), from
     ``q`` ``(N, 3)``, the vectors from each origin to its transformed dot.
@@ -514,7 +524,7 @@ def _span_deg(q: FloatArray) -> float:
     if norm < 1e-9:
         return 180.0
     ang = np.arccos(np.clip(u @ (mean / norm), -1.0, 1.0))
-    return float(np.degrees(2.0 * np.percentile(ang, 95.0)))
+    return math.degrees(2.0 * _p95(ang))
 
 
 def solve_relloc(
@@ -739,7 +749,7 @@ def _implausible(
             f"tz {tz:.2f} m: the turret frame {abs(tz):.2f} m {where} "
             f"(at most {cfg.max_abs_tz_m} m)")
     dots = q + prob.o
-    far = float(np.percentile(np.hypot(dots[:, 0], dots[:, 1]), 95.0))
+    far = _p95(np.hypot(dots[:, 0], dots[:, 1]))
     if far > cfg.max_range_m:
         return RellocReason.IMPLAUSIBLE_POSE, (
             f"the fitted dots lie up to {far:.1f} m from the person "
