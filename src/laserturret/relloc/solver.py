@@ -18,11 +18,18 @@ What differs from the published method (BFGS, numeric gradients, zero start):
   of the angle cost, so the minimum found is that of the angle cost.
 * **A robust loss** (Cauchy or soft-L1 on the angle, scale from config) so glances
   away cannot drag the pose.
-* **The lag** between the dot and the arm as a fifth parameter (the dot path is
+* **A per-person vertical pointing offset** (with tz held): every ray raised by one
+  fitted angle, as real people point a few degrees off what they look at.
+* **The lag** between the dot and the arm as a further parameter (the dot path is
   re-interpolated at ``t - lag`` with a C1 cubic Hermite spline, so the derivative is
-  exact), kept only if it passes an F-test against the lag-0 fit.
-* **Quality**: mean angle, standard deviations from the Gauss-Newton covariance,
-  pairs used/rejected/outliers, and an accept/reject reason.
+  exact), kept only if it passes an F-test against the lag-0 fit that counts only
+  the independent errors (the residual's correlation time).
+* **Quality**: mean angle, standard deviations from the Gauss-Newton covariance
+  inflated by the correlation time, pairs used/rejected/outliers, and an
+  accept/reject reason, physically implausible poses included.
+
+:func:`refine_relloc` is the warm update of streaming relloc: a few iterations from
+a previous estimate, with the same checks.
 """
 
 from __future__ import annotations
@@ -45,8 +52,9 @@ from laserturret.geometry.frames import Pose4, wrap_angle
 
 FloatArray = NDArray[np.float64]
 
-# Parameter layout of the full vector; a mask selects the free ones.
-_TX, _TY, _TZ, _YAW, _LAG = range(5)
+# Parameter layout of the full vector; a mask selects the free ones. _PITCH is the
+# person's vertical pointing offset: every ray is raised by it (radians).
+_TX, _TY, _TZ, _YAW, _LAG, _PITCH = range(6)
 
 # LM damping: start small (the grid start is near the optimum); grow fast on a failed
 # step, shrink on success; give up when the damping makes steps vanish.
@@ -75,6 +83,9 @@ class RellocReason(Enum):
     RESIDUAL_TOO_HIGH = "residual above the threshold"
     TOO_FEW_PAIRS = "too few usable pairs"
     DEGENERATE_GEOMETRY = "the dots span too small an angle from the user"
+    IMPLAUSIBLE_POSE = "the turret would be under the floor, far above or beyond pointing range"
+    AT_LIMIT = "the lag or the pitch offset sits at the edge of its range"
+    TOO_UNCERTAIN = "the position's standard deviation is above the limit"
 
 
 @dataclass(frozen=True, slots=True)
@@ -95,6 +106,10 @@ class SolverSettings:
     lag_max_s: float
     lag_alpha: float
     lag_effective_fraction: float
+    pitch_offset_max_deg: float
+    max_abs_tz_m: float
+    max_range_m: float
+    max_sigma_m: float
 
 
 @dataclass(frozen=True, slots=True)
@@ -105,8 +120,10 @@ class RellocResult:
     were too few pairs to try). ``residual_deg`` is eq. 1.20, the mean angle over all
     used pairs. ``lag_s`` is how long the arm trails the dot (negative: leads),
     relative to the times the pairs were built with; 0 unless the lag passed the
-    test. Sigmas come from the Gauss-Newton covariance of the fit (they assume
-    independent errors, so they are optimistic for slowly drifting ones).
+    test. Sigmas come from the Gauss-Newton covariance of the fit, inflated by the
+    residual's correlation time (``correlation_pairs``, in pairs). ``pitch_offset_rad``
+    is how far every ray was raised (0 unless tz is held); ``detail`` gives the
+    numbers behind a rejection.
     """
 
     pose: Pose4 | None
@@ -123,6 +140,9 @@ class RellocResult:
     span_deg: float
     solve_ms: float
     iterations: int
+    pitch_offset_rad: float = 0.0
+    detail: str = ""
+    correlation_pairs: float = 1.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -207,16 +227,35 @@ class _Problem:
         self.loss = loss
         self.scale2 = scale_rad * scale_rad
         self.n = len(origins)
-        # A fixed orthonormal tangent basis (u1, u2) of every ray direction.
-        helper = np.where(np.abs(directions[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
-        u1 = np.cross(directions, helper)
-        u1 /= np.linalg.norm(u1, axis=1, keepdims=True)
-        u2 = np.cross(directions, u1)
-        self._u1 = tuple(np.ascontiguousarray(u1[:, i]) for i in range(3))
-        self._u2 = tuple(np.ascontiguousarray(u2[:, i]) for i in range(3))
-        self._d = tuple(np.ascontiguousarray(directions[:, i]) for i in range(3))
+        # A fixed orthonormal tangent basis of every ray direction: u1 horizontal (to
+        # the left of the ray), u2 = d x u1 upward, so raising a ray by the pitch offset
+        # is a rotation in the (d, u2) plane. A near-vertical ray takes any u1.
+        # Written out per component: np.cross costs more than the arithmetic here.
+        dx, dy, dz = (np.ascontiguousarray(directions[:, i]) for i in range(3))
+        vertical = np.abs(dz) > 0.999
+        # z x d = (-dy, dx, 0); for a vertical ray x x d = (0, -dz, dy).
+        ax = np.where(vertical, 0.0, -dy)
+        ay = np.where(vertical, -dz, dx)
+        az = np.where(vertical, dy, 0.0)
+        r = 1.0 / np.sqrt(ax * ax + ay * ay + az * az)
+        ax, ay, az = ax * r, ay * r, az * r
+        self._u1 = (ax, ay, az)
+        self._u2 = (dy * az - dz * ay, dz * ax - dx * az, dx * ay - dy * ax)
+        self._d = (dx, dy, dz)
         self._o = tuple(np.ascontiguousarray(origins[:, i]) for i in range(3))
         self._p = tuple(np.ascontiguousarray(dots[:, i]) for i in range(3))
+
+    def _basis(
+        self, x: FloatArray
+    ) -> tuple[tuple[FloatArray, ...], tuple[FloatArray, ...], tuple[FloatArray, ...]]:
+        """``(u1, u2, d)`` of every ray raised by the pitch offset ``x[_PITCH]``."""
+        delta = float(x[_PITCH])
+        if delta == 0.0:
+            return self._u1, self._u2, self._d
+        c, s = math.cos(delta), math.sin(delta)
+        d = tuple(c * di + s * ui for di, ui in zip(self._d, self._u2, strict=True))
+        u2 = tuple(c * ui - s * di for di, ui in zip(self._d, self._u2, strict=True))
+        return self._u1, u2, d
 
     def _components(
         self, x: FloatArray, lag_free: bool
@@ -240,11 +279,19 @@ class _Problem:
     def angles(self, x: FloatArray, lag_free: bool) -> FloatArray:
         """The per-pair angle (radians) between each ray and the ray to its dot."""
         _, _, qx, qy, qz = self._components(x, lag_free)
-        (u1x, u1y, u1z), (u2x, u2y, u2z), (dx, dy, dz) = self._u1, self._u2, self._d
+        (u1x, u1y, u1z), (u2x, u2y, u2z), (dx, dy, dz) = self._basis(x)
         a = u1x * qx + u1y * qy + u1z * qz
         b = u2x * qx + u2y * qy + u2z * qz
         c = dx * qx + dy * qy + dz * qz
         return np.asarray(np.arctan2(np.hypot(a, b), c))
+
+    def tangent_errors(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """The signed per-pair error ``(N,)`` across (``u1``, horizontal) and along
+        (``u2``, upward) each ray: the unit vector to the dot in the ray's tangent plane."""
+        _, _, qx, qy, qz = self._components(x, x[_LAG] != 0.0)
+        (u1x, u1y, u1z), (u2x, u2y, u2z), _ = self._basis(x)
+        r = 1.0 / np.sqrt(qx * qx + qy * qy + qz * qz)
+        return ((u1x * qx + u1y * qy + u1z * qz) * r, (u2x * qx + u2y * qy + u2z * qz) * r)
 
     def cost(self, x: FloatArray, lag_free: bool) -> float:
         """Half the robust cost, ``scale^2 / 2 * sum rho((angle/scale)^2)``."""
@@ -262,7 +309,7 @@ class _Problem:
         order and, unlike the angle, smooth at zero.
         """
         p, v, qx, qy, qz = self._components(x, _LAG in free)
-        (u1x, u1y, u1z), (u2x, u2y, u2z), (dx, dy, dz) = self._u1, self._u2, self._d
+        (u1x, u1y, u1z), (u2x, u2y, u2z), (dx, dy, dz) = self._basis(x)
         r = 1.0 / np.sqrt(qx * qx + qy * qy + qz * qz)
         qhx, qhy, qhz = qx * r, qy * r, qz * r
         a = u1x * qhx + u1y * qhy + u1z * qhz
@@ -296,6 +343,12 @@ class _Problem:
                 jac[:n, col] = jq[0][0] * lx + jq[0][1] * ly - jq[0][2] * v[2]
                 jac[n:, col] = jq[1][0] * lx + jq[1][1] * ly - jq[1][2] * v[2]
                 g[col] = float((gq[0] * lx + gq[1] * ly - gq[2] * v[2]).sum())
+            elif j == _PITCH:
+                # Raising the ray turns (d, u2) in their plane: d(a, b)/d(delta) = (0, -c),
+                # and the angle changes by -b/sin per radian.
+                jac[:n, col] = 0.0
+                jac[n:, col] = -c
+                g[col] = float((-(w * k) * b).sum())
             else:
                 jac[:n, col] = jq[0][j]
                 jac[n:, col] = jq[1][j]
@@ -330,6 +383,7 @@ def _levenberg_marquardt(
     lag_bounds: tuple[float, float],
     max_iterations: int,
     resume: _Fit | None = None,
+    pitch_max_rad: float = 0.0,
 ) -> _Fit:
     """Minimise the robust cost over the ``free`` parameters from ``x0`` (or ``resume``)."""
     if resume is not None:
@@ -353,6 +407,8 @@ def _levenberg_marquardt(
         xn[free] += step
         if _LAG in free:
             xn[_LAG] = min(max(xn[_LAG], lag_bounds[0]), lag_bounds[1])
+        if _PITCH in free:
+            xn[_PITCH] = min(max(xn[_PITCH], -pitch_max_rad), pitch_max_rad)
         trial = prob.linearize(xn, free)
         if trial[0] < cost:
             moved = float(np.max(np.abs(xn - x)))
@@ -409,7 +465,7 @@ def _grid_starts(
     order = local[np.argsort(score[local])]
     rest = np.setdiff1d(np.argsort(score), order, assume_unique=True)
     chosen = np.concatenate((order, rest))[:starts]
-    return [np.array([t[k, 0], t[k, 1], t[k, 2], yaws[k], 0.0]) for k in chosen]
+    return [np.array([t[k, 0], t[k, 1], t[k, 2], yaws[k], 0.0, 0.0]) for k in chosen]
 
 
 def _clean(
@@ -433,29 +489,42 @@ def _clean(
     if t is not None:
         ok &= np.isfinite(t)
     rejected = int(len(o) - ok.sum())
-    d = d[ok] / dn[ok, None]
-    o, p = o[ok], p[ok]
-    if t is not None:
-        t = t[ok]
+    if rejected:
+        d = d[ok] / dn[ok, None]
+        o, p = o[ok], p[ok]
+        t = None if t is None else t[ok]
+    else:
+        d = d / dn[:, None]
+    if t is not None and len(t) > 1 and not bool((t[1:] >= t[:-1]).all()):
         order = np.argsort(t, kind="stable")
         o, d, p, t = o[order], d[order], p[order], t[order]
     return o, d, p, t, rejected
 
 
-def _span_deg(prob: _Problem, x: FloatArray) -> float:
-    """Angular extent of the fitted dots seen from the ray origins (degrees).
+def _p95(v: FloatArray) -> float:
+    """``np.percentile(v, 95)`` (linear interpolation) by partial sort: a fraction of
+    the call overhead, which dominates on a few hundred values."""
+    pos = 0.95 * (len(v) - 1)
+    lo = int(pos)
+    hi = min(lo + 1, len(v) - 1)
+    part = np.partition(v, (lo, hi))
+    return float(part[lo] + (pos - lo) * (part[hi] - part[lo]))
+
+
+def _span_deg(q: FloatArray) -> float:
+    """Angular extent of the fitted dots seen from the ray origins (degrees), from
+    ``q`` ``(N, 3)``, the vectors from each origin to its transformed dot.
 
     Twice the 95th-percentile angle from the mean direction: robust to a few stray
     pairs, and equal to the full angle for a symmetric spread.
     """
-    q = prob.q_vectors(x)
     u = q / np.linalg.norm(q, axis=1, keepdims=True)
     mean = u.mean(axis=0)
     norm = float(np.linalg.norm(mean))
     if norm < 1e-9:
         return 180.0
     ang = np.arccos(np.clip(u @ (mean / norm), -1.0, 1.0))
-    return float(np.degrees(2.0 * np.percentile(ang, 95.0)))
+    return math.degrees(2.0 * _p95(ang))
 
 
 def solve_relloc(
@@ -478,7 +547,9 @@ def solve_relloc(
         t_s: ``(N,)`` ray times (seconds); needed to estimate the lag.
         settings: solver and acceptance settings (the composition root builds them
             from ``[relloc]``).
-        fix_z_m: hold ``tz`` at this value (both frames on the floor: 0).
+        fix_z_m: hold ``tz`` at this value (both frames on the floor: 0); the
+            person's vertical pointing offset is then estimated too (within
+            ``pitch_offset_max_deg``).
         estimate_lag: try the lag within the configured range (needs ``t_s``).
         dot_path: ``(times (M,), dots (M, 3))`` to re-interpolate the dot at
             ``t - lag``; default: the paired dots themselves at ``t_s``.
@@ -510,23 +581,93 @@ def solve_relloc(
     prob = _Problem(o, d, p, t, path, cfg.loss, math.radians(cfg.loss_scale_deg))
     base_free = [_TX, _TY, _YAW] if fix_z_m is not None else [_TX, _TY, _TZ, _YAW]
     bounds = (cfg.lag_min_s, cfg.lag_max_s)
+    # A vertical pointing offset and tz move the rays alike (up or down by about the
+    # same angle), so the offset is estimated only with tz held.
+    pitch_max = math.radians(cfg.pitch_offset_max_deg) if fix_z_m is not None else 0.0
+    if pitch_max > 0.0:
+        base_free.append(_PITCH)
 
     probes = [
-        _levenberg_marquardt(prob, x0, base_free, bounds, _PROBE_ITERATIONS)
+        _levenberg_marquardt(prob, x0, base_free, bounds, _PROBE_ITERATIONS,
+                             pitch_max_rad=pitch_max)
         for x0 in _grid_starts(prob, fix_z_m, cfg.yaw_grid, cfg.starts)
     ]
     lead = min(probes, key=lambda f: f.cost)
-    best = _levenberg_marquardt(prob, lead.x, base_free, bounds, cfg.max_iterations, lead)
-    iterations = sum(f.iterations for f in probes) + best.iterations - lead.iterations
+    iterations = sum(f.iterations for f in probes)
+    best = _levenberg_marquardt(prob, lead.x, base_free, bounds, cfg.max_iterations, lead,
+                                pitch_max_rad=pitch_max)
+    iterations += best.iterations - lead.iterations
+    # How many error components are independent: the configured fraction, or fewer if
+    # the residual is correlated over a longer time (a real arm).
+    tau = _correlation_time(prob, best)
+    eff = min(cfg.lag_effective_fraction, 1.0 / tau)
     if lag_on:
-        lag_fit = _fit_lag(prob, best, bounds, cfg)
+        lag_fit = _fit_lag(prob, best, bounds, cfg, pitch_max)
         iterations += lag_fit.iterations
-        if _lag_significant(best, lag_fit, n, cfg):
+        if _significant(best, lag_fit, cfg.lag_alpha, eff):
             best = lag_fit
     return _result(prob, best, cfg, rejected, iterations, start_ns)
 
 
-def _fit_lag(prob: _Problem, fit0: _Fit, bounds: tuple[float, float], cfg: SolverSettings) -> _Fit:
+def refine_relloc(
+    origins: ArrayLike,
+    directions: ArrayLike,
+    dots: ArrayLike,
+    t_s: ArrayLike | None,
+    start: RellocResult,
+    *,
+    settings: SolverSettings,
+    fix_z_m: float | None = None,
+    max_iterations: int = 2,
+    reuse_correlation: bool = False,
+) -> RellocResult:
+    """A few Levenberg-Marquardt iterations from ``start`` on (new) pairs: the warm
+    update of streaming relloc.
+
+    Same inputs and frames as :func:`solve_relloc`, and the same quality checks and
+    reasons, so whatever this accepts the batch rules accept. No yaw grid and no lag
+    search: the lag and (with tz free) the pitch offset stay at ``start``'s values;
+    the pose and, with tz held, the pitch offset are refined. ``reuse_correlation``
+    takes the errors' correlation time (for the sigmas) from ``start`` instead of
+    measuring it again: it changes slowly from one pair to the next.
+
+    Raises:
+        RellocError: arrays of the wrong shape or length, or ``start`` has no pose.
+    """
+    cfg = settings
+    start_ns = time.perf_counter_ns()
+    if start.pose is None:
+        raise RellocError("refine_relloc needs a start with a pose")
+    o, d, p, t, rejected = _clean(origins, directions, dots, t_s)
+    n = len(o)
+    if n < max(cfg.min_pairs, 5):
+        return RellocResult(None, math.nan, False, RellocReason.TOO_FEW_PAIRS, n, rejected, 0,
+                            0.0, math.nan, math.nan, math.nan, 0.0,
+                            (time.perf_counter_ns() - start_ns) / 1e6, 0)
+    lag = start.lag_s
+    path = _Path.build(t, p) if lag != 0.0 and t is not None else None
+    if path is None:
+        lag = 0.0
+    prob = _Problem(o, d, p, t, path, cfg.loss, math.radians(cfg.loss_scale_deg))
+    pose = start.pose
+    z = pose.tz if fix_z_m is None else fix_z_m
+    x0 = np.array([pose.tx, pose.ty, z, pose.yaw, lag, start.pitch_offset_rad])
+    free = [_TX, _TY, _YAW] if fix_z_m is not None else [_TX, _TY, _TZ, _YAW]
+    pitch_max = math.radians(cfg.pitch_offset_max_deg) if fix_z_m is not None else 0.0
+    if pitch_max > 0.0:
+        free.append(_PITCH)
+    else:
+        x0[_PITCH] = 0.0
+    fit = _levenberg_marquardt(prob, x0, free, (cfg.lag_min_s, cfg.lag_max_s), max_iterations,
+                               pitch_max_rad=pitch_max)
+    return _result(prob, fit, cfg, rejected, fit.iterations, start_ns,
+                   start.correlation_pairs if reuse_correlation else None)
+
+
+def _fit_lag(
+    prob: _Problem, fit0: _Fit, bounds: tuple[float, float], cfg: SolverSettings,
+    pitch_max_rad: float,
+) -> _Fit:
     """The joint pose-and-lag fit, started at the best lag of a scan with the lag-0 pose."""
     lags = np.linspace(bounds[0], bounds[1], _LAG_SCAN)
     x = fit0.x.copy()
@@ -535,31 +676,100 @@ def _fit_lag(prob: _Problem, fit0: _Fit, bounds: tuple[float, float], cfg: Solve
         x[_LAG] = lag
         scan.append(prob.cost(x, True))
     x[_LAG] = float(lags[int(np.argmin(scan))])
-    return _levenberg_marquardt(prob, x, [*fit0.free, _LAG], bounds, cfg.max_iterations)
+    return _levenberg_marquardt(prob, x, [*fit0.free, _LAG], bounds, cfg.max_iterations,
+                                pitch_max_rad=pitch_max_rad)
 
 
-def _lag_significant(fit0: _Fit, fit1: _Fit, n: int, cfg: SolverSettings) -> bool:
-    """F-test: does the lag lower the error more than fitting noise would?
+def _correlation_time(prob: _Problem, fit: _Fit) -> float:
+    """The integrated autocorrelation time of the fit's residual, in pairs (>= 1).
 
-    Both fits are scored by the squared angles weighted with the robust weights of the
-    lag fit, so glances (weight near zero) neither hide a real lag nor fake one. Each
-    pair gives two error components, but a smooth arm makes neighbouring pairs alike,
-    so only ``lag_effective_fraction`` of them count as independent.
+    ``1 + 2 sum rho_k`` over the lags before the autocorrelation first drops to zero
+    (the initial positive sequence), averaged over the two tangent components, each
+    weighted by the robust weights so glances do not count. The pairs are in time
+    order (see :func:`_clean`; without times, in the order given).
+    """
+    a, b = prob.tangent_errors(fit.x)
+    w = fit.weights
+    n = len(a)
+    e = np.vstack((a, b))
+    v = w * (e - (e @ w)[:, None] / max(float(w.sum()), 1e-300))
+    # Both components in one transform pair (zero-padded: no wrap-around).
+    spec = np.fft.rfft(v, 2 * n, axis=1)
+    ac = np.fft.irfft(spec * np.conj(spec), axis=1)[:, : n // 2]
+    taus = []
+    for row in ac:
+        if row[0] <= 0.0:
+            taus.append(1.0)
+            continue
+        rho = row[1:] / row[0]
+        stop = np.flatnonzero(rho <= 0.0)
+        k = int(stop[0]) if len(stop) else len(rho)
+        taus.append(1.0 + 2.0 * float(rho[:k].sum()))
+    return max(0.5 * (taus[0] + taus[1]), 1.0)
+
+
+def _significant(fit0: _Fit, fit1: _Fit, alpha: float, effective_fraction: float) -> bool:
+    """F-test: does the extra parameter of ``fit1`` lower the error more than fitting
+    noise would, at level ``alpha``?
+
+    Both fits are scored by the squared angles weighted with the robust weights of
+    ``fit1``, so glances (weight near zero) neither hide a real effect nor fake one.
+    Each pair gives two error components, but a smooth arm makes neighbouring pairs
+    alike, so only ``effective_fraction`` of them count as independent.
     """
     w = fit1.weights
     s1 = float((w * fit1.angles**2).sum())
     s0 = float((w * fit0.angles**2).sum())
     if s1 >= s0:
         return False
-    dof = cfg.lag_effective_fraction * 2.0 * float(w.sum()) - len(fit1.free)
+    dof = effective_fraction * 2.0 * float(w.sum()) - len(fit1.free)
     if dof < 1.0:
         return False
     f_stat = (s0 - s1) / max(s1 / dof, 1e-300)
-    return float(fdtrc(1.0, dof, f_stat)) < cfg.lag_alpha
+    return float(fdtrc(1.0, dof, f_stat)) < alpha
+
+
+#: A lag within this of a bound of its range counts as at the bound (seconds).
+_LAG_EDGE_S = 1e-3
+#: A pitch offset within this of its bound counts as at the bound (radians).
+_PITCH_EDGE_RAD = 1e-4
+
+
+def _implausible(
+    prob: _Problem, fit: _Fit, q: FloatArray, cfg: SolverSettings
+) -> tuple[RellocReason, str] | None:
+    """Why the fit cannot be physical, if it cannot: ``base_frame`` and
+    ``human_footprint`` both stand on the floor, the person points within range, and
+    a lag or pitch offset pinned at its bound means the truth lies outside the range."""
+    x = fit.x
+    tz = float(x[_TZ])
+    if abs(tz) > cfg.max_abs_tz_m:
+        where = "below the floor" if tz < 0.0 else "above the floor"
+        return RellocReason.IMPLAUSIBLE_POSE, (
+            f"tz {tz:.2f} m: the turret frame {abs(tz):.2f} m {where} "
+            f"(at most {cfg.max_abs_tz_m} m)")
+    dots = q + prob.o
+    far = _p95(np.hypot(dots[:, 0], dots[:, 1]))
+    if far > cfg.max_range_m:
+        return RellocReason.IMPLAUSIBLE_POSE, (
+            f"the fitted dots lie up to {far:.1f} m from the person "
+            f"(pointing range {cfg.max_range_m} m)")
+    if _LAG in fit.free and cfg.lag_max_s > cfg.lag_min_s and (
+        x[_LAG] <= cfg.lag_min_s + _LAG_EDGE_S or x[_LAG] >= cfg.lag_max_s - _LAG_EDGE_S
+    ):
+        return RellocReason.AT_LIMIT, (
+            f"lag {x[_LAG]:.3f} s at the edge of [{cfg.lag_min_s}, {cfg.lag_max_s}] s")
+    pitch_max = math.radians(cfg.pitch_offset_max_deg)
+    if _PITCH in fit.free and abs(float(x[_PITCH])) >= pitch_max - _PITCH_EDGE_RAD:
+        return RellocReason.AT_LIMIT, (
+            f"pitch offset {math.degrees(x[_PITCH]):.1f} deg at the edge of "
+            f"+-{cfg.pitch_offset_max_deg} deg")
+    return None
 
 
 def _result(
-    prob: _Problem, fit: _Fit, cfg: SolverSettings, rejected: int, iterations: int, start_ns: int
+    prob: _Problem, fit: _Fit, cfg: SolverSettings, rejected: int, iterations: int,
+    start_ns: int, correlation_pairs: float | None = None,
 ) -> RellocResult:
     x = fit.x
     th = fit.angles
@@ -567,19 +777,37 @@ def _result(
     free = fit.free
     h = fit.h
     sig = {j: math.nan for j in (_TX, _TY, _YAW)}
+    measured = math.nan
     degenerate = not np.all(np.isfinite(h)) or np.linalg.cond(h) > _MAX_CONDITION
     if not degenerate:
+        # The Gauss-Newton covariance s2 H^-1 counts every error component as
+        # independent; the arm's errors are correlated over tau pairs, so there are
+        # only 1/tau as many independent ones and the variance is tau times larger.
+        # tau is at least 1/lag_effective_fraction, the count the F-tests use.
         w = fit.weights
-        dof = max(2.0 * float(w.sum()) - len(free), 1.0)
-        s2 = float((w * th * th).sum()) / dof
-        cov = s2 * np.linalg.inv(h)
+        measured = _correlation_time(prob, fit) if correlation_pairs is None else correlation_pairs
+        tau = max(measured, 1.0 / cfg.lag_effective_fraction)
+        dof = max(2.0 * float(w.sum()) / tau - len(free), 1.0)
+        s2 = float((w * th * th).sum()) / tau / dof
+        cov = s2 * tau * np.linalg.inv(h)
         for j in sig:
             sig[j] = math.sqrt(max(float(cov[free.index(j), free.index(j)]), 0.0))
-    span = _span_deg(prob, x)
+    q = prob.q_vectors(x)
+    span = _span_deg(q)
+    detail = ""
+    implausible = None if degenerate else _implausible(prob, fit, q, cfg)
     if degenerate or span < cfg.min_span_deg:
         reason = RellocReason.DEGENERATE_GEOMETRY
+        detail = f"span {span:.1f} deg (minimum {cfg.min_span_deg} deg)"
     elif residual_deg >= cfg.threshold_deg:
         reason = RellocReason.RESIDUAL_TOO_HIGH
+        detail = f"residual {residual_deg:.2f} deg (threshold {cfg.threshold_deg} deg)"
+    elif implausible is not None:
+        reason, detail = implausible
+    elif max(sig[_TX], sig[_TY]) > cfg.max_sigma_m:
+        reason = RellocReason.TOO_UNCERTAIN
+        detail = (f"sigma tx {sig[_TX]:.2f} m, ty {sig[_TY]:.2f} m "
+                  f"(at most {cfg.max_sigma_m} m)")
     else:
         reason = RellocReason.ACCEPTED
     pose = Pose4(float(x[_TX]), float(x[_TY]), float(x[_TZ]), wrap_angle(float(x[_YAW])))
@@ -599,6 +827,9 @@ def _result(
         span_deg=span,
         solve_ms=(time.perf_counter_ns() - start_ns) / 1e6,
         iterations=iterations,
+        pitch_offset_rad=float(x[_PITCH]),
+        detail=detail,
+        correlation_pairs=measured if math.isfinite(measured) else 1.0,
     )
 
 
