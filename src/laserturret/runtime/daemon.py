@@ -205,7 +205,8 @@ class Daemon:
                     outcome = demo.result()
                     reason = outcome.reason
                 except DemoAborted as err:
-                    outcome, reason = None, str(err)
+                    outcome = err.outcome if isinstance(err.outcome, DemoOutcome) else None
+                    reason = str(err)
                     _LOG.error("demo aborted", reason=reason)
                 self.runs += 1
                 if not self.options.repeat or stop.is_set() or running.done():
@@ -303,6 +304,7 @@ class Daemon:
             return fig
         fig.update({
             "relloc_accepted": None if r is None else r.accepted,
+            "relloc_reason": None if r is None else r.reason.value,
             "relloc_attempts": outcome.relloc_attempts,
             "relloc_residual_deg": None if r is None else round(r.residual_deg, 3),
             "relloc_lag_s": None if r is None else round(r.lag_s, 3),

@@ -68,7 +68,12 @@ LATENESS_WINDOW = 15_000
 
 
 class DemoAborted(LaserturretError):
-    """A demo cannot go on; the message says why."""
+    """A demo cannot go on; the message says why, ``outcome`` what it had got so far
+    (a ``DemoOutcome``, or None)."""
+
+    def __init__(self, message: str, outcome: object | None = None) -> None:
+        super().__init__(message)
+        self.outcome = outcome
 
 
 @dataclass(frozen=True, slots=True)
@@ -530,7 +535,8 @@ class Robot:
         for observer in self.observers:
             observer.on_relloc(pairs, result, self.clock_ns())
         _LOG.info("relloc", accepted=result.accepted, reason=result.reason.value,
-                  residual_deg=round(result.residual_deg, 2), pairs=result.n_pairs)
+                  detail=result.detail, residual_deg=round(result.residual_deg, 2),
+                  pairs=result.n_pairs)
         return result
 
     def follow_arm(self) -> Callable[[], None]:

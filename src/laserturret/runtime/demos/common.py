@@ -52,4 +52,5 @@ async def relloc_until_accepted(robot: Robot, machine: StateMachine[S], wait: S,
             return result
         robot.feedback.cue(Cue.RELLOC_REJECTED)
     assert result is not None
-    raise DemoAborted(f"relloc rejected {attempts} times (last: {result.reason.value})")
+    raise DemoAborted(f"relloc rejected {attempts} times (last: {result.reason.value})",
+                      outcome)
