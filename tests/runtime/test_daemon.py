@@ -113,10 +113,8 @@ async def test_every_demo_runs_to_its_end(demo: str, final: str) -> None:
 
 async def test_follow_arm_on_the_wall_keeps_the_beam_on_the_wall() -> None:
     # A turret on a table (thesis 3.3.2) reaches the wall below its own height.
-    # The whole 5 s shape: from a table the dots are seen steeper, the fit less certain.
     settings = fast_settings(turret={"height_m": 1.0, "wall": {"point_m": [2.5, 0.0, 0.0],
-                                                               "normal": [-1.0, 0.0, 0.0]}},
-                             trajectory={"duration_s": 5.0})
+                                                               "normal": [-1.0, 0.0, 0.0]}})
     daemon = Daemon(settings, RunOptions("follow-arm", seed=2, wall=True))
     seen: list[float] = []
 

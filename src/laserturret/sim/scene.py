@@ -68,7 +68,8 @@ class Scene:
         mounting: how the servos really sit (the truth behind the calibration).
         mount: ``base_frame`` in ``robot``.
         person: the person; ``person_pose``: their ``human`` frame in ``world``.
-        surface: where the dot lands, in ``base_frame`` (the floor, or a wall).
+        surface: a wall the beam may meet before the floor, in ``base_frame`` (or the
+            floor alone).
     """
 
     def __init__(
@@ -139,9 +140,14 @@ class Scene:
         """Where the dot really is (``None`` while the beam is off or hits nothing)."""
         if self.diode is not None and not self.diode.on:
             return None
-        hit = self.turret.hit(self.joints(), self.surface)
-        if hit is None:
+        joints = self.joints()
+        origin = self.turret.beam(joints).origin
+        # The beam stops at the first surface it meets: the floor, or the wall before it.
+        hits = [h for h in (self.turret.hit(joints, FLOOR), self.turret.hit(joints, self.surface))
+                if h is not None]
+        if not hits:
             return None
+        hit = min(hits, key=lambda h: float(np.linalg.norm(h - origin)))
         return self.base_in_world().apply(hit)
 
     def dot_at(self, age_s: float) -> FloatArray | None:
