@@ -9,12 +9,21 @@ import time
 from collections.abc import Iterator
 
 import pytest
+from hypothesis import HealthCheck, settings
 
 from laserturret.runtime.loop import run
 
 #: Worker threads get this long to finish after a test before they count as leaked
 #: (an executor shutting down, a pty reader noticing its fd closed).
 LEAK_GRACE_S = 2.0
+
+# CI runs on 2 busy cores, and a second time with 2 CPU burners beside the suite: no
+# example may fail for taking long. "ci" is the default everywhere (the development
+# machines are just as shared); HYPOTHESIS_PROFILE=dev restores the per-example deadline.
+settings.register_profile(
+    "ci", deadline=None, suppress_health_check=[HealthCheck.too_slow], print_blob=True)
+settings.register_profile("dev", deadline=200)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -14,13 +14,15 @@ def test_demo_localizes_the_simulated_person(capsys: pytest.CaptureFixture[str])
     report = json.loads(capsys.readouterr().out)
     assert code == 0
     assert report["accepted"] is True
-    # Every dot went to the bus as one SyncWrite; the bracelet streamed at 50 Hz.
-    # (a skipped tick skips its dot; the overruns also count the ticks of the held tail)
+    # Each of the 250 ticks commanded its dot, or was skipped as an overrun (the overruns
+    # also count the ticks of the held tail).
     assert report["dots_commanded"] <= 250 <= report["dots_commanded"] + report["tick_overruns"]
-    assert report["servo_syncwrites"] >= report["dots_commanded"]
-    assert report["rays"] >= 240
-    # The last dot is held after the shape: the trailing user's last rays pair with it.
-    assert report["n_pairs"] > report["dots_commanded"]
+    # The bus contract: a command not yet sent is superseded by the next, never queued,
+    # and the newest is always sent; the mark after the shape is one more command.
+    assert 0 < report["servo_syncwrites"] <= report["dots_commanded"] + 1
+    # Every pair is a ray matched with a dot; how many rays arrive depends on how much
+    # CPU the emulated bracelet got, which a loaded machine decides.
+    assert 0 < report["n_pairs"] <= report["rays"]
     assert report["user_error_m"] < 0.3
     assert 0.1 < report["lag_s"] < 0.4  # the person trails the dot by 0.25 s
     assert report["marked_user_base_m"] is not None

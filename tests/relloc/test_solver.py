@@ -6,6 +6,7 @@ import asyncio
 import math
 import threading
 from concurrent.futures import ThreadPoolExecutor
+from typing import Any
 
 import numpy as np
 import pytest
@@ -261,22 +262,27 @@ async def test_loop_ticks_while_the_solve_is_running(monkeypatch: pytest.MonkeyP
     assert result.accepted and pos_error(result, truth) < 1e-6
 
 
-async def test_submit_solve_keeps_the_loop_ticking() -> None:
+async def test_submit_solve_keeps_the_loop_ticking(monkeypatch: pytest.MonkeyPatch) -> None:
     truth = pose_from_stand(3.0, 0.0, 1.0)
     o, d, p, t = exact_pairs(truth)
-    gate = threading.Event()
+    ticked = threading.Event()
+    real_solve = solver_module.solve_relloc
+
+    def solve_once_the_loop_ticked(*args: Any, **kwargs: Any) -> RellocResult:
+        # The solve itself waits until the loop has ticked 5 times meanwhile: a solve
+        # run on the loop thread could never see that (and fails here, not hangs).
+        if not ticked.wait(timeout=30.0):
+            raise AssertionError("the event loop did not tick while the solve ran")
+        return real_solve(*args, **kwargs)
+
+    monkeypatch.setattr(solver_module, "solve_relloc", solve_once_the_loop_ticked)
     with ThreadPoolExecutor(max_workers=1) as pool:
-        pool.submit(gate.wait)  # the solve queues behind this until the loop opens it
         fut = submit_solve(o, d, p, t, executor=pool)
         o[:] = np.nan  # the caller may reuse its buffers: the solve got copies
-        ticks = 0
-        while ticks < 5:
+        for _ in range(5):
             await asyncio.sleep(0.001)
-            ticks += 1
-            assert not fut.done()
-        gate.set()
+        ticked.set()
         result = await asyncio.wait_for(fut, timeout=30.0)
-    assert ticks == 5
     assert result.accepted and pos_error(result, truth) < 1e-6
 
 

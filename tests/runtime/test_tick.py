@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import asyncio
+import itertools
+
 import pytest
 
 from laserturret.runtime.tick import Ticker
@@ -52,9 +55,17 @@ async def test_stall_skips_missed_ticks_without_burst() -> None:
 
 
 async def test_real_loop_clock_by_default() -> None:
-    ticker = Ticker(1000.0)
-    indices = [k.index async for k in ticker.run(3)]
+    loop = asyncio.get_running_loop()
+    before = loop.time()
+    ticks = [k async for k in Ticker(1000.0).run(3)]
+    after = loop.time()
+    indices = [k.index for k in ticks]
     assert len(indices) == 3 and indices == sorted(set(indices))
+    # The deadlines are on the loop's clock (another clock has another origin), one
+    # period apart per index (skipped ticks skip whole periods).
+    assert before <= ticks[0].deadline_s <= ticks[-1].deadline_s <= after
+    for a, b in itertools.pairwise(ticks):
+        assert b.deadline_s - a.deadline_s == pytest.approx((b.index - a.index) * 0.001)
 
 
 def test_rate_must_be_positive() -> None:

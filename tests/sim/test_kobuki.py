@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import itertools
 import math
+import time
 from collections.abc import AsyncIterator
 from pathlib import Path
 
@@ -215,9 +216,18 @@ async def test_sim_backend_runs_in_real_time() -> None:
     base = create_mobile_base(MobileBaseConfig(backend="sim"))
     await base.start()
     try:
-        o = await base.next_odometry()
-        assert o.pose.x_m == 0.0
         assert base.connected
+        first = await base.next_odometry()
+        t0 = time.monotonic()
+        stamps = [first.stamp_ns]
+        for _ in range(10):
+            stamps.append((await base.next_odometry()).stamp_ns)
+        elapsed_s = time.monotonic() - t0
     finally:
         await base.close()
     assert not base.connected
+    # Real-time pacing: 10 packets take at least 10 periods of wall time (a lock-step
+    # simulator answering the driver would take a fraction of that); load only slows
+    # it down, so there is no upper bound to break. Every packet is a new stamp.
+    assert elapsed_s >= 10 * 0.020 * 0.9
+    assert stamps == sorted(set(stamps))

@@ -5,24 +5,39 @@ function; :data:`COMMAND_MODULES` lists them in ``--help`` order.
 
 Exit codes: 0 success; 2 bad usage, bad input or bad configuration; 3 the request
 has no valid answer (unreachable target, too few relloc pairs) or a device failed
-to start; 1 anything else.
+to start (no port or board, refused start-up, no answer); 130 interrupted (Ctrl-C);
+1 anything else. A reader that closes standard output early (``| head``) ends the
+command quietly with exit 1, as any interrupted pipeline does.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
 from laserturret import __version__
-from laserturret.errors import ConfigError, LaserturretError
+from laserturret.errors import (
+    ConfigError,
+    DeviceInitError,
+    DeviceNotFoundError,
+    DeviceTimeoutError,
+    LaserturretError,
+)
 from laserturret.log import configure_logging
 
 EXIT_OK = 0
 EXIT_FAILURE = 1
 EXIT_USAGE = 2
 EXIT_NO_ANSWER = 3
+#: 128 + SIGINT, what a shell reports for a command ended by Ctrl-C.
+EXIT_INTERRUPTED = 130
+
+LOG_LEVELS = ("debug", "info", "warning", "error", "critical")
+#: The errors of a device that failed to start (exit 3, as the README says).
+DEVICE_START_ERRORS = (DeviceNotFoundError, DeviceInitError, DeviceTimeoutError)
 
 COMMAND_MODULES: tuple[str, ...] = ("turret", "point", "relloc", "sim", "config_cmd")
 
@@ -39,7 +54,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--log-format", choices=("auto", "console", "json"), default="auto",
         help="log line format (auto: console on a terminal, JSON otherwise)",
     )
-    parser.add_argument("--log-level", default="info", help="minimum log level")
+    parser.add_argument("--log-level", default="info", type=str.lower, choices=LOG_LEVELS,
+                        metavar="LEVEL",
+                        help=f"minimum log level: {', '.join(LOG_LEVELS)} (default info)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMAND_MODULES:
         importlib.import_module(f"laserturret.cli.{name}").register(sub)
@@ -48,17 +65,38 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the process exit code."""
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        # Ctrl-C at any point (imports, device start-up, a running simulator that did
+        # not install its own handler): a short note, never a traceback.
+        print("laserturret: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        # The reader went away (``| head``, ``| true``): nothing left to tell it.
+        # Point stdout at /dev/null so that the interpreter's final flush is silent.
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+        return EXIT_FAILURE
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     configure_logging(args.log_format, args.log_level)
     try:
         code: int = args.func(args)
+        # Output still buffered counts as written only once flushed: a reader that
+        # closed early shows here, inside the handler.
+        sys.stdout.flush()
     except ConfigError as err:
         print(f"laserturret: {err}", file=sys.stderr)
         return EXIT_USAGE
+    except DEVICE_START_ERRORS as err:
+        print(f"laserturret: device failed to start: {err}", file=sys.stderr)
+        return EXIT_NO_ANSWER
     except LaserturretError as err:
         print(f"laserturret: {err}", file=sys.stderr)
-        return EXIT_FAILURE
-    except KeyboardInterrupt:
         return EXIT_FAILURE
     return code

@@ -15,8 +15,9 @@ drawn by the simulated turret lags and steps like the real one. Time comes from 
 injectable ``clock_ns`` and the motion is integrated lazily when a register is read.
 
 Faults (:class:`Faults`): drop or corrupt received/sent bytes with a probability, delay
-every reply, and :meth:`SimServoBus.unplug` / :meth:`SimServoBus.replug` the adapter (the
-pty disappears and comes back at the same link path).
+every reply, hold back the next few replies (a reply that missed the client's window),
+and :meth:`SimServoBus.unplug` / :meth:`SimServoBus.replug` the adapter (the pty
+disappears and comes back at the same link path).
 
 The bus runs on an asyncio loop. Blocking clients (the vendor SDK busy-waits for replies)
 must run in another thread: either call them through ``asyncio.to_thread`` or run the
@@ -76,24 +77,45 @@ SIM_VOLTAGE_DV = 120
 SIM_TEMPERATURE_C = 32
 # Present Load while moving, 0.1 % units (a lightly loaded joint).
 SIM_MOVING_LOAD = 40
+# The sim backend's driver waits at least this long for a reply: the simulator answers
+# from the same event loop, which a busy machine can hold up far beyond the SDK's 34 ms.
+SIM_REPLY_WINDOW_S = 0.5
 # How long a ThreadedSimServoBus waits for its loop thread to come up or shut down.
 THREAD_START_TIMEOUT_S = 5.0
 
 
 @dataclass
 class Faults:
-    """Fault injection; probabilities per byte, delay per reply. Mutable at run time."""
+    """Fault injection; probabilities per byte, delay per reply. Mutable at run time.
+
+    ``late_replies``: after ``late_after`` more replies, this many replies are held back
+    and sent only when the next instruction arrives, just before its own reply: a
+    reply that missed the client's window and lands in its next transaction's, however
+    fast or slow the machine is.
+    """
 
     drop_rx: float = 0.0
     corrupt_rx: float = 0.0
     drop_tx: float = 0.0
     corrupt_tx: float = 0.0
     reply_delay_s: float = 0.0
+    late_replies: int = 0
+    late_after: int = 0
     seed: int = 0
     _rng: random.Random = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         self._rng = random.Random(self.seed)
+
+    def hold_reply(self) -> bool:
+        """Whether the reply about to be sent is held back (counts the fault down)."""
+        if not self.late_replies:
+            return False
+        if self.late_after:
+            self.late_after -= 1
+            return False
+        self.late_replies -= 1
+        return True
 
     def apply(self, data: bytes, drop: float, corrupt: float) -> bytes:
         """``data`` with bytes dropped and flipped at the given probabilities."""
@@ -341,6 +363,7 @@ class SimServoBus:
         self._loop: asyncio.AbstractEventLoop | None = None
         self._gap_timer: asyncio.TimerHandle | None = None
         self._reply_handles: set[asyncio.TimerHandle] = set()
+        self._held: list[bytes] = []
         self._tx_free_at = 0.0
         self._replies = 0
         self._sync_writes = 0
@@ -374,6 +397,7 @@ class SimServoBus:
         for h in self._reply_handles:
             h.cancel()
         self._reply_handles.clear()
+        self._held.clear()
         if self._gap_timer is not None:
             self._gap_timer.cancel()
             self._gap_timer = None
@@ -421,6 +445,8 @@ class SimServoBus:
         data = self.faults.apply(data, self.faults.drop_rx, self.faults.corrupt_rx)
         for pkt in self._finder.feed(data):
             assert isinstance(pkt, Instruction)
+            while self._held:
+                self._send(self._held.pop(0))
             self._handle(pkt)
         if self._gap_timer is not None:
             self._gap_timer.cancel()
@@ -544,6 +570,9 @@ class SimServoBus:
         assert self._loop is not None
         frame = encode_status(Status(self.profile.protocol, servo.dxl_id, error, params))
         now = self._loop.time()
+        if self.faults.hold_reply():
+            self._held.append(frame)
+            return
         at = max(now, self._tx_free_at) + servo.return_delay_s + self.faults.reply_delay_s
         if self.wire_timing:
             self._tx_free_at = at + len(frame) * BITS_PER_BYTE / servo.baud_bps
@@ -643,7 +672,8 @@ class SimulatedServoBus:
     async def start(self) -> None:
         """Start the simulator, then the driver on its pty."""
         await self.sim.start()
-        self.driver = DynamixelServoBus(self.config, port=self.sim.path)
+        self.driver = DynamixelServoBus(self.config, port=self.sim.path,
+                                        min_reply_window_s=SIM_REPLY_WINDOW_S)
         try:
             await self.driver.start()
         except BaseException:

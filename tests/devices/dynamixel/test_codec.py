@@ -234,12 +234,15 @@ def test_each_corrupted_byte_never_yields_the_packet(pkt: Instruction,
     bad = bytearray(wire)
     bad[i] ^= flip
     finder = PacketFinder(pkt.protocol, "instruction")
-    follower = encode_instruction(Instruction(pkt.protocol, 7, Inst.PING))
+    # The follower must differ from the damaged packet, or "pkt not in got" would test
+    # the follower (a PING to 7 damaged in its header is one).
+    follower_pkt = Instruction(pkt.protocol, 8 if pkt.dxl_id == 7 else 7, Inst.PING)
+    follower = encode_instruction(follower_pkt)
     # A corrupted LEN may claim up to the longest packet: send enough after it.
     got = finder.feed(bytes(bad)) + finder.feed(follower * (P2_MAX_LENGTH // len(follower) + 2))
     assert pkt not in got
     # The stream resynchronises: the packets after the damaged one come through.
-    assert Instruction(pkt.protocol, 7, Inst.PING) in got
+    assert follower_pkt in got
 
 
 def test_unstuff_inverts_stuff() -> None:

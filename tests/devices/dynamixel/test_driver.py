@@ -13,7 +13,13 @@ import pytest
 
 from laserturret.config.servos import JointConfig, ServosConfig
 from laserturret.devices.dynamixel.driver import DynamixelServoBus, JointCalibration
-from laserturret.devices.dynamixel.profiles import AX12, MX64_P1, MX64_P2, PROFILES
+from laserturret.devices.dynamixel.profiles import (
+    AX12,
+    MX64_P1,
+    MX64_P2,
+    PROFILES,
+    ServoProfile,
+)
 from laserturret.devices.servo_bus import BusState, ServoBus, create_servo_bus
 from laserturret.errors import ConfigError, DeviceInitError, DeviceNotFoundError
 from laserturret.sim.servo_bus import Faults, SimServoBus, SimulatedServoBus
@@ -21,6 +27,15 @@ from laserturret.sim.servo_bus import Faults, SimServoBus, SimulatedServoBus
 # 10 s of streaming at 50 Hz; each tick waits for its write, not for wall-clock time.
 STREAM_TICKS = 500
 TICK_NS = 20_000_000
+# The simulator answers from the test's own loop, which a loaded machine can hold up
+# far beyond the SDK's 34 ms: the driver waits this long for a reply.
+REPLY_WINDOW_S = 0.5
+
+
+def driver(cfg: ServosConfig, port: str, **kw: object) -> DynamixelServoBus:
+    """The real driver on the simulator's pty, with the load-proof reply window."""
+    return DynamixelServoBus(cfg, port=port, min_reply_window_s=REPLY_WINDOW_S,
+                             **kw)  # type: ignore[arg-type]
 
 
 def config(profile: str, **kw: object) -> ServosConfig:
@@ -39,7 +54,7 @@ async def rig(request: pytest.FixtureRequest,
     cfg = config(request.param)
     sim = SimServoBus(PROFILES[request.param], ids=(1, 2), link=tmp_path / "ttyDXL")
     await sim.start()
-    bus = DynamixelServoBus(cfg, port=sim.path)
+    bus = driver(cfg, sim.path)
     try:
         yield sim, bus
     finally:
@@ -134,7 +149,7 @@ async def test_soft_limits_clamp_and_never_send_outside(
 
 async def test_model_mismatch_is_a_clear_error(tmp_path: Path) -> None:
     async with SimServoBus(MX64_P1, link=tmp_path / "tty") as sim:
-        bus = DynamixelServoBus(config("ax12"), port=sim.path)
+        bus = driver(config("ax12"), sim.path)
         with pytest.raises(DeviceInitError,
                            match=r"pan servo id 1: register 0 \(model number\) reads 310 "
                                  r"\(MX-64 \(1.0 firmware\)\); config profile 'ax12' expects 12"):
@@ -145,19 +160,20 @@ async def test_model_mismatch_is_a_clear_error(tmp_path: Path) -> None:
 
 async def test_dead_bus_names_servo_and_step(tmp_path: Path) -> None:
     async with SimServoBus(AX12, link=tmp_path / "tty", faults=Faults(drop_tx=1.0)) as sim:
-        bus = DynamixelServoBus(config("ax12"), port=sim.path)
+        bus = driver(config("ax12"), sim.path)
         with pytest.raises(DeviceInitError, match=r"pan servo id 1: PING: .*"):
             await bus.start()
 
 
 async def test_missing_servo_is_named(tmp_path: Path) -> None:
     async with SimServoBus(MX64_P2, ids=(1,), link=tmp_path / "tty") as sim:
-        bus = DynamixelServoBus(config("mx64-p2"), port=sim.path)
+        bus = driver(config("mx64-p2"), sim.path)
         with pytest.raises(DeviceInitError, match=r"tilt servo id 2: PING"):
             await bus.start()
-        # The pan servo was configured before tilt failed: its torque is off again.
+        # The pan servo was configured before tilt failed: its torque goes off again (a
+        # write nothing answers, so the simulator on this loop may read it only now).
         assert sim.servo(1).status_return_level == 2
-        assert not sim.servo(1).torque_enabled
+        await wait_for(lambda: not sim.servo(1).torque_enabled)
 
 
 async def test_missing_port(tmp_path: Path) -> None:
@@ -168,7 +184,7 @@ async def test_missing_port(tmp_path: Path) -> None:
 
 async def test_reopen_with_backoff_after_unplug(tmp_path: Path) -> None:
     async with SimServoBus(MX64_P2, link=tmp_path / "tty") as sim:
-        bus = DynamixelServoBus(config("mx64-p2"), port=sim.path)
+        bus = driver(config("mx64-p2"), sim.path)
         await bus.start()
         try:
             await sim.unplug()
@@ -233,7 +249,7 @@ def test_same_ids_refused() -> None:
 
 async def test_bus_faults_during_streaming_are_counted_not_fatal(tmp_path: Path) -> None:
     async with SimServoBus(MX64_P2, link=tmp_path / "tty") as sim:
-        bus = DynamixelServoBus(config("mx64-p2"), port=sim.path)
+        bus = driver(config("mx64-p2"), sim.path)
         await bus.start()
         try:
             sim.faults.corrupt_tx = 1.0   # every health reply garbled
@@ -257,7 +273,7 @@ async def test_bus_faults_during_streaming_are_counted_not_fatal(tmp_path: Path)
 async def test_torque_goes_off_when_shutdown_trips_over_malformed_replies(
         tmp_path: Path) -> None:
     async with SimServoBus(MX64_P2, link=tmp_path / "tty") as sim:
-        bus = DynamixelServoBus(config("mx64-p2"), port=sim.path)
+        bus = driver(config("mx64-p2"), sim.path)
         await bus.start()
         assert bus.command(0.3, 0.4, time.monotonic_ns()).accepted
         await wait_for(lambda: bus.status().sent == 1)
@@ -271,8 +287,8 @@ async def test_torque_goes_off_when_shutdown_trips_over_malformed_replies(
         await bus.close()  # never raises for bus errors
         assert bus.state is BusState.CLOSED
         assert bus._thread is not None and not bus._thread.is_alive()
-        for cal in bus.joints:
-            assert not sim.servo(cal.dxl_id).torque_enabled
+        # Torque off is a write nothing answers: the simulator may read it only now.
+        await wait_for(lambda: not any(sim.servo(c.dxl_id).torque_enabled for c in bus.joints))
 
 
 def test_reopen_backoff_doubles_up_to_the_cap(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -302,7 +318,7 @@ def test_reopen_backoff_doubles_up_to_the_cap(monkeypatch: pytest.MonkeyPatch) -
 async def test_unexpected_worker_error_reopens_instead_of_killing_the_worker(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     async with SimServoBus(MX64_P2, link=tmp_path / "tty") as sim:
-        bus = DynamixelServoBus(config("mx64-p2"), port=sim.path)
+        bus = driver(config("mx64-p2"), sim.path)
         await bus.start()
         try:
             def boom(now_ns: int) -> None:
@@ -317,5 +333,27 @@ async def test_unexpected_worker_error_reopens_instead_of_killing_the_worker(
             assert bus._thread is not None and bus._thread.is_alive()
             assert bus.command(0.2, 0.3, time.monotonic_ns()).accepted
             await wait_for(lambda: sim.servo(1).goal_ticks == bus.pan.to_ticks(0.2))
+        finally:
+            await bus.close()
+
+
+@pytest.mark.parametrize("late_after", [0, 1, 4, 9, 21])
+@pytest.mark.parametrize("profile", [AX12, MX64_P2])
+async def test_start_up_survives_a_reply_that_comes_too_late(
+        tmp_path: Path, profile: ServoProfile, late_after: int) -> None:
+    # One reply misses the driver's window and arrives in its next transaction's (the
+    # simulator holds it until the next instruction: independent of the machine's
+    # speed). Start-up must get past it (retried, the port drained and flushed) and
+    # configure both servos.
+    faults = Faults(late_replies=1, late_after=late_after)
+    async with SimServoBus(profile, link=tmp_path / "tty", faults=faults) as sim:
+        bus = driver(config(profile.key), sim.path)
+        await bus.start()
+        try:
+            assert faults.late_replies == 0  # the late reply did happen
+            assert bus.state is BusState.STREAMING
+            for cal in bus.joints:
+                servo = sim.servo(cal.dxl_id)
+                assert servo.torque_enabled and servo.status_return_level == 1
         finally:
             await bus.close()

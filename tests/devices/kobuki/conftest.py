@@ -15,6 +15,10 @@ from laserturret.devices.kobuki.driver import KobukiDriver
 from laserturret.sim.kobuki import FIRMWARE_VERSION, KobukiSim, Pacing
 
 Segment = tuple[float, float, float, float]
+#: The driver's feedback timeout in the rig: far above any stall a loaded machine
+#: causes (the default 0.5 s is wall-clock time, which load stretches); tests of the
+#: timeout itself pass their own.
+FEEDBACK_WAIT_S = 10.0
 
 
 @dataclass
@@ -43,6 +47,7 @@ async def make_rig(tmp_path: Path) -> AsyncIterator[RigFactory]:
         start_pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
         firmware: tuple[int, int, int] = FIRMWARE_VERSION,
         start: bool = True,
+        feedback_timeout_s: float = FEEDBACK_WAIT_S,
         **overrides: Any,
     ) -> Rig:
         # Counters start just below 65536 so every test crosses the 16-bit wrap.
@@ -54,7 +59,9 @@ async def make_rig(tmp_path: Path) -> AsyncIterator[RigFactory]:
                         firmware=firmware)
         await sim.start()
         cfg = MobileBaseConfig(sim=sim_cfg, **overrides)
-        rig = Rig(sim, KobukiDriver(cfg, sim.path, clock=sim.clock_ns), cfg)
+        driver = KobukiDriver(cfg, sim.path, clock=sim.clock_ns,
+                              feedback_timeout_s=feedback_timeout_s)
+        rig = Rig(sim, driver, cfg)
         made.append(rig)
         if start:
             await rig.driver.start()

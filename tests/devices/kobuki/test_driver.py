@@ -88,7 +88,7 @@ async def test_start_identifies_the_base(make_rig: RigFactory) -> None:
     rig = await make_rig()
     d = rig.driver
     assert isinstance(d, MobileBase)
-    assert d.connected and d.state is LinkState.RUNNING
+    assert d.connected and d.state is LinkState.STREAMING
     assert str(d.firmware_version) == "1.2.0"
     assert str(d.hardware_version) == "1.0.4"
     assert str(d.udid) == "1795167031-1379942449-909329206"
@@ -101,7 +101,8 @@ async def test_unsupported_firmware_is_refused(make_rig: RigFactory) -> None:
     rig = await make_rig(firmware=(2, 0, 0), start=False)
     with pytest.raises(DeviceInitError, match=r"firmware 2\.0\.0 is not supported"):
         await rig.driver.start()
-    assert rig.driver.state is LinkState.CLOSED
+    assert rig.driver.state is LinkState.FAILED
+    assert "not supported" in (rig.driver.last_error or "")
 
 
 async def test_older_firmware_runs_without_gain_request(make_rig: RigFactory) -> None:
@@ -330,7 +331,7 @@ async def test_lost_port_stops_and_reconnects(make_rig: RigFactory) -> None:
     with pytest.raises(DeviceIOError):
         d.command_velocity(0.1, 0.0)
     rig.sim.replug()
-    await until(lambda: d.state is LinkState.RUNNING)
+    await until(lambda: d.state is LinkState.STREAMING)
     assert d.reconnects == 1
     await rig.packets(2)
     # The base must not resume the old command after the cable comes back.
@@ -355,16 +356,19 @@ async def test_reconnect_backoff_doubles_up_to_the_cap(monkeypatch: pytest.Monke
 
     monkeypatch.setattr(d, "_open", still_gone)
     monkeypatch.setattr(asyncio, "sleep", sleep)
+    for state in (LinkState.STARTING, LinkState.STREAMING, LinkState.RECONNECTING):
+        d._set_state(state)  # the link was up and got lost
     await d._reconnect()
     monkeypatch.undo()
     assert delays == [0.1, 0.2, 0.4, 0.8, 1.6, 2.0, 2.0]
-    assert d.state is LinkState.RUNNING and d.reconnects == 1
+    assert d.state is LinkState.STREAMING and d.reconnects == 1
     await d.close()
 
 
 async def test_feedback_timeout_stops_and_recovers(make_rig: RigFactory) -> None:
     # A long watchdog: the stop must come from the feedback timeout, not the watchdog.
-    rig = await make_rig(watchdog_s=5.0)
+    # 75 dropped packets are at least 1.5 s of silence (load only stretches it).
+    rig = await make_rig(watchdog_s=5.0, feedback_timeout_s=0.5)
     d = rig.driver
     d.command_velocity(0.1, 0.0)
     await rig.packets(2)
@@ -374,7 +378,7 @@ async def test_feedback_timeout_stops_and_recovers(make_rig: RigFactory) -> None
     await until(lambda: rig.sim.command == STOP or d.state is not LinkState.RECONNECTING)
     assert rig.sim.command == STOP and d.state is LinkState.RECONNECTING
     assert d.watchdog_stops == 0
-    await until(lambda: d.state is LinkState.RUNNING)
+    await until(lambda: d.state is LinkState.STREAMING)
     await rig.packets(2)
     assert rig.sim.command == STOP
 
@@ -388,3 +392,30 @@ async def test_next_odometry_fails_when_link_is_lost(make_rig: RigFactory) -> No
     with pytest.raises(DeviceIOError, match="link lost"):
         await waiter
     rig.sim.replug()
+
+
+async def test_supervisor_failure_is_a_failed_state_that_refuses_commands(
+        make_rig: RigFactory, monkeypatch: pytest.MonkeyPatch) -> None:
+    rig = await make_rig()
+    d = rig.driver
+    d.command_velocity(0.1, 0.0)
+    await rig.packets(2)
+    assert rig.sim.command == BaseControl(100, 0)
+
+    def broken_watchdog(now_ns: int) -> bool:
+        raise RuntimeError("injected supervisor bug")
+
+    # The supervisor checks the watchdog between packets: it dies of this error.
+    monkeypatch.setattr(d, "_check_watchdog", broken_watchdog)
+    await until(lambda: d.state is LinkState.FAILED)
+    assert "injected supervisor bug" in (d.last_error or "")
+    assert not d.connected
+    with pytest.raises(DeviceIOError, match="failed"):
+        d.command_velocity(0.1, 0.0)
+    with pytest.raises(DeviceIOError, match="failed"):
+        d.play_sound(BaseSound.ON)
+    with pytest.raises(DeviceIOError):
+        await d.next_odometry()
+    await until(lambda: rig.sim.command == STOP)
+    await d.close()
+    assert d.state is LinkState.CLOSED

@@ -73,9 +73,16 @@ PARK_TOLERANCE_TICKS = 4
 # After a best-effort write on the failure path, wait for a possible reply (max return
 # delay 508 us + 12 bytes at 57600 bit/s ~ 2.1 ms) and discard it.
 DRAIN_S = 0.005
-# Start-up transactions are retried this often when no valid reply came (bus noise, a
-# busy simulator); a dead servo then costs 3 x 34 ms.
+# Start-up transactions are tried this often when no valid reply came (bus noise, a
+# busy simulator, a reply that came after the SDK stopped waiting); a dead servo then
+# costs 3 x (34 ms + the drain below).
 STARTUP_ATTEMPTS = 3
+# Before a retry the bus must be quiet this long: a late reply to the failed try lands
+# in the drain (and is discarded) instead of in the next transaction's window, where
+# the SDK would read it as the answer. 3 x the SDK's ~34 ms packet timeout.
+RETRY_QUIET_S = 0.1
+# A bus that keeps talking is given up on after this long (the retry then fails cleanly).
+RETRY_DRAIN_MAX_S = 0.5
 # A command sent more than one 50 Hz tick after its stamp is late.
 LATE_NS = 20_000_000
 # Reopen backoff when the adapter vanished: first retry soon, then at most every 2 s.
@@ -107,6 +114,23 @@ _WAKE = None
 class _Job:
     fn: Callable[[], Any]
     future: concurrent.futures.Future[Any]
+
+
+class _PortHandler(sdk.PortHandler):  # type: ignore[misc]
+    """dynamixel-sdk's port with a floor under the time it waits for each reply."""
+
+    packet_timeout: float  # the SDK's reply window [ms], set by setPacketTimeout*
+
+    def __init__(self, port_name: str, min_window_ms: float) -> None:
+        super().__init__(port_name)
+        self._min_window_ms = min_window_ms
+
+    def setPacketTimeout(self, packet_length: int) -> None:
+        super().setPacketTimeout(packet_length)
+        self.packet_timeout = max(self.packet_timeout, self._min_window_ms)
+
+    def setPacketTimeoutMillis(self, msec: float) -> None:
+        super().setPacketTimeoutMillis(max(msec, self._min_window_ms))
 
 
 class JointCalibration:
@@ -182,14 +206,20 @@ class DynamixelServoBus:
         port: serial device to open instead of ``config.port`` (the simulator's pty).
         clock_ns: monotonic clock for lateness and health stamps.
         late_after_ns: a command written later than this after its stamp is late.
+        min_reply_window_s: the shortest time the SDK waits for a reply; ``None`` keeps
+            its own (~34 ms plus the bytes' time). A simulator that shares the
+            client's event loop on a busy machine needs more.
     """
 
     def __init__(self, config: ServosConfig, port: str | None = None,
                  clock_ns: Callable[[], int] = time.monotonic_ns,
-                 late_after_ns: int = LATE_NS) -> None:
+                 late_after_ns: int = LATE_NS,
+                 min_reply_window_s: float | None = None) -> None:
         self.config = config
         self.profile = get_profile(config.profile)
         self.port_name = port if port is not None else config.port
+        self._min_reply_window_ms = (0.0 if min_reply_window_s is None
+                                     else 1000.0 * min_reply_window_s)
         self.baud = config.baud or self.profile.default_baud
         self.pan = JointCalibration("pan", config.pan, self.profile)
         self.tilt = JointCalibration("tilt", config.tilt, self.profile)
@@ -448,7 +478,7 @@ class DynamixelServoBus:
     # --- start-up and shutdown (worker thread) ---------------------------------------
 
     def _open(self) -> None:
-        port = sdk.PortHandler(self.port_name)
+        port = _PortHandler(self.port_name, self._min_reply_window_ms)
         try:
             ok = port.setBaudRate(self.baud)
         except _PORT_ERRORS as err:
@@ -470,33 +500,74 @@ class DynamixelServoBus:
                      else self._ph.getRxPacketError(error))
         return DeviceInitError(f"{cal.name} servo id {cal.dxl_id}: {what}: {came_back}")
 
-    def _retry(self, call: Callable[[], tuple[Any, ...]]) -> tuple[Any, ...]:
-        """Call an SDK transaction, again if no (valid) reply came; return the last try."""
-        out = call()
-        for _ in range(STARTUP_ATTEMPTS - 1):
-            if out[-2] not in (sdk.COMM_RX_TIMEOUT, sdk.COMM_RX_CORRUPT):
+    def _retry(self, call: Callable[[], tuple[Any, ...]],
+               reply_size: int | None = None) -> tuple[Any, ...]:
+        """Call an SDK transaction, again if no valid reply came; return the last try.
+
+        Retried: no reply, a corrupt one, one the SDK trips over (IndexError/ValueError:
+        a stale or short packet) and, for reads (``reply_size``), one of the wrong
+        length, which is the answer to an earlier transaction. Before each retry the
+        port is drained until quiet and flushed, so that the late reply cannot answer
+        the retry. The last try's malformed-reply exception propagates.
+        """
+        for attempt in range(1, STARTUP_ATTEMPTS + 1):
+            try:
+                out = call()
+            except _MALFORMED_REPLY as err:
+                if attempt == STARTUP_ATTEMPTS:
+                    raise
+                _LOG.info("servo start-up: malformed reply, retrying",
+                          error=f"{type(err).__name__}: {err}", attempt=attempt)
+                self._drain_late_replies()
+                continue
+            result = out[-2]
+            bad_length = (reply_size is not None and result == sdk.COMM_SUCCESS
+                          and len(out[0]) != reply_size)
+            if not (bad_length or result in (sdk.COMM_RX_TIMEOUT, sdk.COMM_RX_CORRUPT)) \
+                    or attempt == STARTUP_ATTEMPTS:
+                return out
+            self._drain_late_replies()
+        raise AssertionError("unreachable: the last attempt returns or raises")
+
+    def _drain_late_replies(self) -> None:
+        """Discard bytes until the bus has been quiet for RETRY_QUIET_S, then flush."""
+        ser = self._port.ser
+        start = last = time.monotonic()
+        while True:
+            now = time.monotonic()
+            if now - last >= RETRY_QUIET_S or now - start >= RETRY_DRAIN_MAX_S:
                 break
-            out = call()
-        return out
+            # ser.timeout is SERIAL_POLL_WAIT_S: each read sleeps in select(), briefly.
+            if ser.read(ser.in_waiting or 1):
+                last = time.monotonic()
+        self._port.clearPort()
 
     def _read(self, cal: JointCalibration, reg: Register) -> int:
         data, result, error = self._retry(
-            lambda: self._ph.readTxRx(self._port, cal.dxl_id, reg.address, reg.size))
+            lambda: self._ph.readTxRx(self._port, cal.dxl_id, reg.address, reg.size),
+            reg.size)
         if result != sdk.COMM_SUCCESS or error or len(data) != reg.size:
             raise self._fail(cal, f"read register {reg.address} ({reg.name})", result, error)
         return int.from_bytes(bytes(data), "little", signed=reg.signed)
 
     def _write_verified(self, cal: JointCalibration, reg: Register, value: int) -> None:
         raw = list(value.to_bytes(reg.size, "little", signed=reg.signed))
-        result, error = self._retry(
-            lambda: self._ph.writeTxRx(self._port, cal.dxl_id, reg.address, reg.size, raw))
-        if result != sdk.COMM_SUCCESS or error:
-            raise self._fail(cal, f"write register {reg.address} ({reg.name}) = {value}",
-                             result, error)
-        back = self._read(cal, reg)
-        if back != value:
-            raise DeviceInitError(f"{cal.name} servo id {cal.dxl_id}: register {reg.address} "
-                                  f"({reg.name}): wrote {value}, read back {back}")
+        for attempt in range(1, STARTUP_ATTEMPTS + 1):
+            result, error = self._retry(
+                lambda: self._ph.writeTxRx(self._port, cal.dxl_id, reg.address, reg.size,
+                                           raw))
+            if result != sdk.COMM_SUCCESS or error:
+                raise self._fail(cal, f"write register {reg.address} ({reg.name}) = {value}",
+                                 result, error)
+            back = self._read(cal, reg)
+            if back == value:
+                return
+            if attempt < STARTUP_ATTEMPTS:
+                # A stale reply of the right length answers the read-back with another
+                # register's value (Protocol 1.0 has no sequence number): try again.
+                self._drain_late_replies()
+        raise DeviceInitError(f"{cal.name} servo id {cal.dxl_id}: register {reg.address} "
+                              f"({reg.name}): wrote {value}, read back {back}")
 
     def _write_maybe_answered(self, cal: JointCalibration, reg: Register, value: int) -> None:
         """Write when the servo may or may not answer (its reply level is unknown).

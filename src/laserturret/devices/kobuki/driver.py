@@ -17,14 +17,15 @@ callback and latches; the command watchdog (``watchdog_s``, checked on every pac
 and by the supervisor) replaces a stale command with zero; close, a lost port, a
 feedback timeout and any exception in packet handling send a stop (when the port is
 still there) and zero the command, so nothing resumes by itself after a reconnect.
-A lost port is reopened with exponential backoff.
+A lost port is reopened with exponential backoff. If the supervisor itself dies of an
+unexpected error the driver stops the base and goes to ``FAILED``: every command is
+refused from then on (and :attr:`KobukiDriver.last_error` says why) until ``close``.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
-import enum
 import math
 import time
 
@@ -50,6 +51,7 @@ from laserturret.devices.kobuki.codec import (
     encode_packet,
 )
 from laserturret.devices.kobuki.odometry import WHEELBASE_M, KobukiOdometry
+from laserturret.devices.link import LinkState, LinkStateMachine
 from laserturret.devices.mobile_base import (
     SAFETY_CLEAR,
     BaseSensors,
@@ -71,7 +73,6 @@ from laserturret.errors import (
 )
 from laserturret.log import get_logger
 
-# Lazy: it follows the logging configuration current when it logs.
 _LOG = get_logger("kobuki")
 
 BAUDRATE = 115200
@@ -100,15 +101,6 @@ RECOMMENDED_FIRMWARE = ((1, 1, 4), (1, 2, 0))
 EPS_V_MPS = 1e-4
 EPS_OMEGA_RADPS = 1e-4
 STOP = BaseControl(0, 0)
-
-
-class LinkState(enum.Enum):
-    """The driver's connection state machine."""
-
-    CLOSED = "closed"
-    STARTING = "starting"
-    RUNNING = "running"
-    RECONNECTING = "reconnecting"
 
 
 def _int16(x: float) -> int:
@@ -160,15 +152,19 @@ class KobukiDriver:
         config: limits, watchdog and heading source.
         port: serial device (``/dev/kobuki``, a pty path).
         clock: time source for stamps and the watchdog; tests inject the simulator's.
+        feedback_timeout_s: wall time without a packet after which the link counts as
+            dead, and that :meth:`next_odometry` waits.
     """
 
     def __init__(
-        self, config: MobileBaseConfig, port: str, *, clock: Clock = time.monotonic_ns
+        self, config: MobileBaseConfig, port: str, *, clock: Clock = time.monotonic_ns,
+        feedback_timeout_s: float = FEEDBACK_TIMEOUT_S,
     ) -> None:
         self._cfg = config
         self.port = port
         self._clock = clock
-        self._state = LinkState.CLOSED
+        self._feedback_timeout_s = feedback_timeout_s
+        self._link_state = LinkStateMachine("kobuki")
         self._transport: asyncio.Transport | None = None
         self._link: _Link | None = None
         self._supervisor: asyncio.Task[None] | None = None
@@ -201,14 +197,23 @@ class KobukiDriver:
     # --- MobileBase: state -------------------------------------------------------------
 
     @property
+    def _state(self) -> LinkState:
+        return self._link_state.state
+
+    @property
     def state(self) -> LinkState:
         """Where the connection state machine is."""
         return self._state
 
     @property
     def connected(self) -> bool:
-        """True while running on an open port."""
-        return self._state is LinkState.RUNNING
+        """True while streaming on an open port."""
+        return self._state is LinkState.STREAMING
+
+    @property
+    def last_error(self) -> str | None:
+        """Why the driver is ``FAILED`` (None otherwise)."""
+        return self._link_state.failure or None
 
     @property
     def odometry(self) -> Odometry | None:
@@ -249,29 +254,32 @@ class KobukiDriver:
             DeviceTimeoutError: no valid packet, or no answer to the version requests.
             DeviceInitError: unsupported firmware major version.
         """
-        if self._state is not LinkState.CLOSED:
+        if self._state is not LinkState.IDLE:
             raise DeviceInitError(f"kobuki on {self.port}: already started")
         self._set_state(LinkState.STARTING)
         try:
             await self._open()
             await self._identify()
-        except BaseException:
+        except BaseException as err:
             await self._drop_transport()
-            self._set_state(LinkState.CLOSED)
+            self._set_state(LinkState.FAILED, f"start-up: {err}")
             raise
         self._cmd = STOP
         self._cmd_ns = self._clock()
         self._send(STOP)
-        self._set_state(LinkState.RUNNING)
+        self._set_state(LinkState.STREAMING)
         self._supervisor = asyncio.get_running_loop().create_task(
             self._supervise(), name="kobuki-supervisor"
         )
 
     async def close(self) -> None:
         """Send a stop, close the port, end the supervisor. Idempotent."""
-        if self._state is LinkState.CLOSED:
+        if self._state in (LinkState.CLOSED, LinkState.CLOSING):
             return
-        self._set_state(LinkState.CLOSED)
+        if self._state is LinkState.IDLE:
+            self._set_state(LinkState.CLOSED)
+            return
+        self._set_state(LinkState.CLOSING)
         if self._supervisor is not None:
             self._supervisor.cancel()
             with contextlib.suppress(asyncio.CancelledError):
@@ -281,6 +289,7 @@ class KobukiDriver:
         self._send(STOP)
         await self._drop_transport()
         self._fail_waiters(DeviceIOError(f"kobuki on {self.port}: closed"))
+        self._set_state(LinkState.CLOSED)
 
     # --- MobileBase: commands ----------------------------------------------------------
 
@@ -292,8 +301,7 @@ class KobukiDriver:
         """
         if not (math.isfinite(v_mps) and math.isfinite(omega_radps)):
             raise LimitError(f"velocity command must be finite, got ({v_mps}, {omega_radps})")
-        if self._state is not LinkState.RUNNING:
-            raise DeviceIOError(f"kobuki on {self.port}: link is {self._state.value}")
+        self._require_streaming()
         safety = self._safety
         if safety.latched:
             raise SafetyError(f"kobuki safety latch set ({_describe(safety)}); clear it first")
@@ -319,9 +327,15 @@ class KobukiDriver:
         Raises:
             DeviceIOError: the link is down.
         """
-        if self._state is not LinkState.RUNNING:
-            raise DeviceIOError(f"kobuki on {self.port}: link is {self._state.value}")
+        self._require_streaming()
         self._send(SoundSequenceCommand(int(sound)))
+
+    def _require_streaming(self) -> None:
+        if self._state is LinkState.FAILED:
+            raise DeviceIOError(f"kobuki on {self.port}: driver failed ({self.last_error}); "
+                                "close and start a new one")
+        if self._state is not LinkState.STREAMING:
+            raise DeviceIOError(f"kobuki on {self.port}: link is {self._state.value}")
 
     def clear_safety(self) -> None:
         """Release the latch; with a bumper still pressed only reversing is allowed.
@@ -347,12 +361,12 @@ class KobukiDriver:
             DeviceTimeoutError: none within the feedback timeout.
             DeviceIOError: the driver is closed or the link was lost meanwhile.
         """
-        if self._state is LinkState.CLOSED:
-            raise DeviceIOError(f"kobuki on {self.port}: closed")
+        if self._state not in (LinkState.STREAMING, LinkState.RECONNECTING):
+            raise DeviceIOError(f"kobuki on {self.port}: link is {self._state.value}")
         if self._odo_future is None or self._odo_future.done():
             self._odo_future = asyncio.get_running_loop().create_future()
         try:
-            async with asyncio.timeout(FEEDBACK_TIMEOUT_S):
+            async with asyncio.timeout(self._feedback_timeout_s):
                 return await asyncio.shield(self._odo_future)
         except TimeoutError as err:
             raise DeviceTimeoutError(f"kobuki on {self.port}: no odometry in time") from err
@@ -411,7 +425,7 @@ class KobukiDriver:
         fut = self._odo_future
         if fut is not None and not fut.done():
             fut.set_result(odo)
-        if self._state is not LinkState.RUNNING:
+        if self._state is not LinkState.STREAMING:
             return
         commanded, self._commanded = self._commanded, False
         if self._check_safety(self._sensors) or self._check_watchdog(now):
@@ -455,10 +469,8 @@ class KobukiDriver:
 
     # --- connection --------------------------------------------------------------------
 
-    def _set_state(self, state: LinkState) -> None:
-        if state is not self._state:
-            _LOG.info("kobuki link", port=self.port, old=self._state.value, new=state.value)
-            self._state = state
+    def _set_state(self, state: LinkState, reason: str = "") -> None:
+        self._link_state.to(state, reason, port=self.port)
 
     async def _open(self) -> None:
         """Open the port and wait for the first valid packet."""
@@ -556,7 +568,7 @@ class KobukiDriver:
                     await link.closed
 
     def _on_link_lost(self, link: _Link, exc: Exception | None) -> None:
-        if link is not self._link or self._state is not LinkState.RUNNING:
+        if link is not self._link or self._state is not LinkState.STREAMING:
             return
         _LOG.warning("kobuki port lost", port=self.port, error=str(exc))
         self._lose_link()
@@ -582,23 +594,28 @@ class KobukiDriver:
         try:
             while True:
                 await asyncio.sleep(SUPERVISE_PERIOD_S)
-                if self._state is LinkState.RUNNING:
-                    if loop.time() - self._last_feedback_s > FEEDBACK_TIMEOUT_S:
+                if self._state is LinkState.STREAMING:
+                    if loop.time() - self._last_feedback_s > self._feedback_timeout_s:
                         _LOG.warning("kobuki feedback timeout", port=self.port,
-                                     timeout_s=FEEDBACK_TIMEOUT_S)
+                                     timeout_s=self._feedback_timeout_s)
                         self._lose_link()
                     else:
                         self._check_watchdog(self._clock())
                 if self._state is LinkState.RECONNECTING:
                     await self._reconnect()
-        except BaseException as err:
+        except asyncio.CancelledError:
             self._cmd = STOP
             self._send(STOP)
-            if not isinstance(err, asyncio.CancelledError):
-                # Nobody awaits this task: say so now, not at garbage collection.
-                _LOG.exception("kobuki supervisor failed: base stopped, no more "
-                               "timeouts or reconnects", port=self.port)
             raise
+        except Exception as err:
+            self._cmd = STOP
+            self._send(STOP)
+            # Nobody awaits this task: say so now, not at garbage collection; and refuse
+            # commands from now on, since nothing watches the link any more.
+            _LOG.exception("kobuki supervisor failed: base stopped, no more "
+                           "timeouts or reconnects", port=self.port)
+            self._set_state(LinkState.FAILED, f"supervisor: {type(err).__name__}: {err}")
+            self._fail_waiters(DeviceIOError(f"kobuki on {self.port}: driver failed"))
 
     async def _reconnect(self) -> None:
         await self._drop_transport()
@@ -617,7 +634,7 @@ class KobukiDriver:
         self._cmd = STOP
         self._cmd_ns = self._clock()
         self._send(STOP)
-        self._set_state(LinkState.RUNNING)
+        self._set_state(LinkState.STREAMING)
         _LOG.info("kobuki reconnected", port=self.port, attempts=attempts)
 
 

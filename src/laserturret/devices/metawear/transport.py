@@ -113,6 +113,12 @@ class BleakTransport:
                 )
         except BleakError as err:
             raise DeviceIOError(f"BLE scan failed: {err}") from err
+        except OSError as err:
+            # No BlueZ / D-Bus on this machine (bleak opens its socket): no adapter.
+            target = self._address or f"named {self._name!r}"
+            raise DeviceNotFoundError(
+                f"no MetaWear board {target}: no Bluetooth stack to scan with ({err})"
+            ) from err
         if device is None:
             target = self._address or f"named {self._name!r}"
             raise DeviceNotFoundError(
