@@ -3,7 +3,12 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
+import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -13,6 +18,9 @@ from laserturret.config.imu import ImuConfig
 from laserturret.devices.dynamixel.driver import DynamixelServoBus
 from laserturret.devices.metawear.client import MetaWearImu, create_imu
 from laserturret.devices.mobile_base import create_mobile_base
+from laserturret.sim.servo_bus import SimServoBus
+
+SRC = Path(__file__).resolve().parents[2] / "src"
 
 
 def test_help_lists_every_command_group(capsys: pytest.CaptureFixture[str]) -> None:
@@ -92,3 +100,80 @@ def test_mobile_base_on_a_missing_port_exits_3(
     assert main(["relloc", "demo"]) == 3
     err = capsys.readouterr().err
     assert "device failed to start" in err and port in err and "Traceback" not in err
+
+
+# --- bad input: a clear message and exit 2, never a traceback ---------------------------
+
+
+def test_unknown_log_level_exits_2_and_help_lists_the_levels(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["--log-level", "nonsense", "config", "check"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "--log-level" in err and "nonsense" in err and "Traceback" not in err
+    with pytest.raises(SystemExit):
+        main(["--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert "debug, info, warning, error, critical" in out
+    assert main(["--log-level", "WARNING", "config", "check"]) == 0
+
+
+def test_env_override_that_is_not_json_for_a_list_exits_2_naming_it(
+        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setenv("LASERTURRET_TURRET__WALL__NORMAL", "abc")
+    assert main(["config", "check"]) == 2
+    err = capsys.readouterr().err
+    assert "LASERTURRET_TURRET__WALL__NORMAL" in err and "JSON" in err
+    monkeypatch.setenv("LASERTURRET_TURRET__WALL__NORMAL", "[0, 1, 0]")
+    assert main(["config", "check"]) == 0
+
+
+def test_config_file_that_is_not_utf8_exits_2(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    f = tmp_path / "latin1.toml"
+    f.write_bytes("[turret]\n# réglage\nheight_m = 0.3\n".encode("latin-1"))
+    assert main(["config", "check", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert str(f) in err and "UTF-8" in err
+
+
+def _laserturret(*argv: str, **kw: Any) -> subprocess.Popen[bytes]:
+    env = {**os.environ, "PYTHONPATH": str(SRC)}
+    return subprocess.Popen([sys.executable, "-m", "laserturret", *argv], env=env,
+                            stderr=subprocess.PIPE, **kw)
+
+
+def test_reader_that_closes_early_is_not_a_traceback() -> None:
+    # `laserturret turret aim 2 0 0 | true`: the reader is gone before the first write.
+    read_end, write_end = os.pipe()
+    os.close(read_end)
+    try:
+        proc = _laserturret("turret", "aim", "2", "0", "0", stdout=write_end)
+    finally:
+        os.close(write_end)
+    _, err = proc.communicate(timeout=60)
+    assert b"Traceback" not in err and b"BrokenPipe" not in err
+    assert proc.returncode == 1
+
+
+def test_ctrl_c_during_start_up_is_not_a_traceback(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    async def interrupted(self: object) -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(SimServoBus, "start", interrupted)
+    assert main(["sim", "servos", "--link", str(tmp_path / "tty")]) == 130
+    assert capsys.readouterr().err.strip() == "laserturret: interrupted"
+
+
+def test_ctrl_c_while_the_process_starts_is_not_a_traceback(tmp_path: Path) -> None:
+    # SIGINT at once: it lands in interpreter start-up, the imports or the simulator's
+    # start, whichever the machine reached; none of them may print a traceback.
+    proc = _laserturret("sim", "kobuki", "--link", str(tmp_path / "kobuki"),
+                        stdout=subprocess.DEVNULL)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert b"Traceback" not in err
+    assert proc.returncode in (0, 130, -signal.SIGINT)

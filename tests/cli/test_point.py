@@ -50,3 +50,18 @@ def test_human_readable_output(capsys: pytest.CaptureFixture[str]) -> None:
     q = PointingModel.from_config(s.body, s.pointing).quat_pointing_at([1.0, 1.0, 0.0])
     assert main(["point", str(q[3]), str(q[0]), str(q[1]), str(q[2])]) == 0
     assert "floor point" in capsys.readouterr().out
+
+
+def test_huge_quaternion_is_normalised_not_overflowed(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    code_big, big = run_json(capsys, 1e154, 1e154, 0.0, 0.0)
+    code_unit, unit = run_json(capsys, 1.0, 1.0, 0.0, 0.0)
+    assert code_big == code_unit
+    assert big == unit  # the same direction, not an identity ray from an infinite norm
+
+
+def test_negative_number_in_scientific_notation_is_a_number(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    code, out = run_json(capsys, 1.0, "-1e-1", 0.0, 0.0)  # type: ignore[arg-type]
+    code_plain, plain = run_json(capsys, 1.0, -0.1, 0.0, 0.0)
+    assert (code, out) == (code_plain, plain)

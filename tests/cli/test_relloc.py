@@ -18,6 +18,14 @@ def simulate(tmp_path: Path, capsys: pytest.CaptureFixture[str], *extra: str) ->
     return out, json.loads(capsys.readouterr().out)
 
 
+def exit_code(argv: list[str]) -> int:
+    """The exit code of a command, whether argparse exits or the command returns."""
+    try:
+        return main(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+
+
 def solve_json(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, dict, str]:
     code = main(["relloc", "solve", *args, "--json"])
     captured = capsys.readouterr()
@@ -103,7 +111,8 @@ def test_missing_column_exits_2_naming_it(
         (b"", "empty file"),
         (b"\xff\xfe\x00garbage", "not a text file"),
         (b"t,ox,oy,oz,dx,dy,dz,px,py,pz\n0,0,0,1.7,1,0,-1,1,0\n", ":2: 9 fields, expected 10"),
-        (b"t,ox,oy,oz,dx,dy,dz,px,py,pz\n0,0,0,1.7,1,0,-1,1,0,abc\n", ":2: not a number"),
+        (b"t,ox,oy,oz,dx,dy,dz,px,py,pz\n0,0,0,1.7,1,0,-1,1,0,abc\n",
+         ":2: column pz: not a number"),
     ],
 )
 def test_bad_files_exit_2_naming_the_file(
@@ -120,7 +129,7 @@ def test_bad_files_exit_2_naming_the_file(
 
 def test_fix_z_must_be_finite(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out, _ = simulate(tmp_path, capsys)
-    assert main(["relloc", "solve", str(out), "--fix-z", "nan"]) == 2
+    assert exit_code(["relloc", "solve", str(out), "--fix-z", "nan"]) == 2
     assert "--fix-z" in capsys.readouterr().err
 
 
@@ -138,3 +147,62 @@ def test_simulate_reports_unwritable_output(
     assert main(["relloc", "simulate", "--out", str(tmp_path / "x.csv"), "--glances", "2"]) == 2
     assert main(["relloc", "simulate", "--out", str(tmp_path / "x.csv"), "--seed", "-1"]) == 2
     assert "--seed" in capsys.readouterr().err
+
+
+# --- bad input: named, exit 2; never NaN or Infinity in JSON ----------------------------
+
+
+@pytest.mark.parametrize(("flag", "value"), [("--lag", "nan"), ("--lag", "inf"),
+                                             ("--noise-deg", "nan"), ("--noise-deg", "inf"),
+                                             ("--lag", "1e308"), ("--noise-deg", "180")])
+def test_simulate_refuses_non_finite_or_huge_participants(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], flag: str, value: str) -> None:
+    out = tmp_path / "pairs.csv"
+    assert exit_code(["relloc", "simulate", "--out", str(out), flag, value]) == 2
+    err = capsys.readouterr().err
+    assert flag in err and "Traceback" not in err
+    assert not out.exists()  # never a header-only or noise-free file
+
+
+def test_simulate_refuses_an_empty_out_path(capsys: pytest.CaptureFixture[str]) -> None:
+    assert exit_code(["relloc", "simulate", "--out", ""]) == 2
+    assert "--out" in capsys.readouterr().err
+
+
+def test_solve_refuses_a_huge_value_naming_line_and_column(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out, _ = simulate(tmp_path, capsys, "--seed", "1")
+    lines = out.read_text().splitlines()
+    fields = lines[3].split(",")
+    fields[COLUMNS.index("py")] = "1e308"
+    lines[3] = ",".join(fields)
+    out.write_text("\n".join(lines) + "\n")
+    assert main(["relloc", "solve", str(out), "--json"]) == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""  # no JSON at all, so none with Infinity in it
+    assert f"{out}:4: column py: 1e308 is out of range" in captured.err
+
+
+def test_solve_refuses_a_huge_fix_z(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out, _ = simulate(tmp_path, capsys, "--seed", "1")
+    assert exit_code(["relloc", "solve", str(out), "--json", "--fix-z", "1e308"]) == 2
+    assert "--fix-z" in capsys.readouterr().err
+
+
+def test_solve_reads_a_csv_with_a_byte_order_mark(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out, truth = simulate(tmp_path, capsys, "--seed", "2")
+    bom = tmp_path / "excel.csv"
+    bom.write_bytes(b"\xef\xbb\xbf" + out.read_bytes())
+    code, res, _ = solve_json(capsys, str(bom))
+    assert code == 0 and res["n_pairs"] == truth["n_pairs"]
+
+
+def test_solve_refuses_a_column_named_twice(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out, _ = simulate(tmp_path, capsys, "--seed", "1")
+    lines = out.read_text().splitlines()
+    lines = [line + "," + line.split(",")[1] for line in lines]  # ox again, at the end
+    out.write_text("\n".join(lines) + "\n")
+    assert main(["relloc", "solve", str(out)]) == 2
+    assert "named more than once: ox" in capsys.readouterr().err

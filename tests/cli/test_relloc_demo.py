@@ -28,7 +28,9 @@ def test_demo_localizes_the_simulated_person(capsys: pytest.CaptureFixture[str])
     assert report["marked_user_base_m"] is not None
 
 
-@pytest.mark.parametrize("bad", [["--seed", "-1"], ["--noise-deg", "-2"], ["--lag", "nan"]])
+@pytest.mark.parametrize("bad", [["--seed", "-1"], ["--noise-deg", "-2"], ["--lag", "nan"],
+                                 ["--noise-deg", "inf"], ["--noise-deg", "nan"],
+                                 ["--lag", "inf"]])
 def test_bad_participant_is_a_usage_error(
     bad: list[str], capsys: pytest.CaptureFixture[str]
 ) -> None:

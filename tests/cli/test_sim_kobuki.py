@@ -51,3 +51,11 @@ def test_refuses_to_replace_a_regular_file(tmp_path: Path,
     assert main(["sim", "kobuki", "--link", str(f)]) == 2
     assert "not a symlink" in capsys.readouterr().err
     assert f.read_text() == "keep me"
+
+
+def test_link_in_a_missing_directory_exits_2(tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    link = tmp_path / "missing" / "kobuki"
+    assert main(["sim", "kobuki", "--link", str(link)]) == 2
+    err = capsys.readouterr().err
+    assert str(link.parent) in err and "does not exist" in err and "Traceback" not in err

@@ -14,6 +14,7 @@ import pytest
 
 from laserturret.cli import main
 from laserturret.devices.dynamixel.profiles import PROFILES
+from laserturret.sim.pty import Pty
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -64,3 +65,26 @@ def test_refuses_to_replace_a_regular_file(tmp_path: Path,
     assert main(["sim", "servos", "--link", str(f)]) == 2
     assert "not a symlink" in capsys.readouterr().err
     assert f.read_text() == "keep me"
+
+
+def test_link_in_a_missing_directory_exits_2(tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    link = tmp_path / "no" / "such" / "dir" / "tty"
+    assert main(["sim", "servos", "--link", str(link)]) == 2
+    err = capsys.readouterr().err
+    assert str(link.parent) in err and "does not exist" in err and "Traceback" not in err
+
+
+def test_a_second_simulator_on_a_held_link_is_refused(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    link = tmp_path / "ttyDXL"
+    # The first simulator's adapter: what a running `sim servos` holds.
+    with Pty(link):
+        target = os.readlink(link)
+        assert main(["sim", "servos", "--link", str(link)]) == 2
+        err = capsys.readouterr().err
+        assert f"link {link} is held by another simulator (pid {os.getpid()})" in err
+        assert os.readlink(link) == target  # nothing taken over
+    # Once the first is gone, the link is free again.
+    with Pty(link):
+        assert link.is_symlink()

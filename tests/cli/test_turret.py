@@ -83,8 +83,10 @@ def test_aim_unreachable_exits_3_with_reason(
 def test_aim_non_finite_target_is_bad_input(
     xyz: tuple[str, str, str], capsys: pytest.CaptureFixture[str]
 ) -> None:
-    code, out, err = _run(capsys, "turret", "aim", *xyz, "--json")
-    assert code == 2 and out == "" and "finite" in err
+    with pytest.raises(SystemExit) as exc:
+        main(["turret", "aim", *xyz, "--json"])
+    out, err = capsys.readouterr()
+    assert exc.value.code == 2 and out == "" and "finite" in err
 
 
 def test_aim_text(capsys: pytest.CaptureFixture[str]) -> None:
@@ -174,3 +176,29 @@ def test_precision_unwritable_out(tmp_path: Path, capsys: pytest.CaptureFixture[
     code, _, err = _run(capsys, "turret", "precision", "--radius", "0.5",
                         "--out", str(tmp_path / "missing" / "map.png"))
     assert code == 2 and "cannot write" in err
+
+
+def test_aim_reads_negative_scientific_notation_as_a_number(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    code, out, err = _run(capsys, "turret", "aim", "2", "-1e0", "0", "--json")
+    assert code == 0, err
+    assert json.loads(out)["target"] == [2.0, -1.0, 0.0]
+
+
+@pytest.mark.parametrize("bad", ["nan", "1e308", "abc"])
+def test_aim_refuses_a_non_finite_or_huge_coordinate(
+        capsys: pytest.CaptureFixture[str], bad: str) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["turret", "aim", "2", bad, "0"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "argument y" in err and bad in err and "Traceback" not in err
+
+
+def test_precision_radius_that_is_not_a_number_says_so(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["turret", "precision", "--radius", "abc"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "--radius: must be a positive number, got 'abc'" in err and "_positive" not in err

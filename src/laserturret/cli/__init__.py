@@ -15,8 +15,10 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import re
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 from laserturret import __version__
 from laserturret.errors import (
@@ -42,9 +44,22 @@ DEVICE_START_ERRORS = (DeviceNotFoundError, DeviceInitError, DeviceTimeoutError)
 COMMAND_MODULES: tuple[str, ...] = ("turret", "point", "relloc", "sim", "config_cmd")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, reading ``-1e0`` and ``-.5e-3`` as negative numbers, not as options.
+
+    Its own pattern knows ``-1`` and ``-1.5`` only. Sub-parsers are made of the same
+    class, so every command group gets it.
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(
+            r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-inf$|^-infinity$", re.IGNORECASE)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The full argument parser, with every command group registered."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="laserturret",
         description="Pointing-based human-robot interaction with a pan-tilt laser turret.",
     )

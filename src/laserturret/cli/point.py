@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 
 import numpy as np
@@ -19,7 +20,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
         "point", help="pointing ray and floor point for an IMU quaternion"
     )
     for name in ("qw", "qx", "qy", "qz"):
-        p.add_argument(name, type=float, help=f"IMU orientation, {name[1]} component")
+        p.add_argument(name, type=float, help=f"IMU orientation, {name[1]} component "
+                       "(any scale: it is normalised)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_point)
 
@@ -28,10 +30,13 @@ def _point(args: argparse.Namespace) -> int:
     settings = load_settings(args.config)
     model = PointingModel.from_config(settings.body, settings.pointing)
     q = np.array([args.qx, args.qy, args.qz, args.qw])
-    if not (np.isfinite(q).all() and np.linalg.norm(q) >= 1e-9):
+    scale = float(np.max(np.abs(q))) if np.isfinite(q).all() else math.nan
+    # Divided by its largest component first: 1e154 squared would overflow the norm.
+    if not (math.isfinite(scale) and scale > 0.0 and np.linalg.norm(q / scale) >= 1e-9):
         print("laserturret: point: the quaternion must be finite and of non-zero length",
               file=sys.stderr)
         return EXIT_USAGE
+    q = q / scale
     ray = model.ray(q)
     hit = model.intersect(ray)
     result = {

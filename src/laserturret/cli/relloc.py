@@ -2,9 +2,11 @@
 
 The CSV has the header ``t,ox,oy,oz,dx,dy,dz,px,py,pz``: time (s), ray origin and
 direction in ``human_footprint`` (the direction need not be unit length), dot in
-``base_frame``, metres. Rows with a NaN or an empty cell are skipped and counted.
-Exit codes: 0 accepted; 2 unreadable file, missing column or malformed row; 3 no
-accepted estimate (too few usable pairs, residual too high, degenerate geometry).
+``base_frame``, metres. Rows with a NaN or an empty cell are skipped and counted; a
+value beyond 1e6 in magnitude (or infinite) is bad input. A UTF-8 byte-order mark (a
+spreadsheet export) is accepted; a column named twice is an error.
+Exit codes: 0 accepted; 2 unreadable file, missing or repeated column, malformed row;
+3 no accepted estimate (too few usable pairs, residual too high, degenerate geometry).
 """
 
 from __future__ import annotations
@@ -20,6 +22,15 @@ from typing import Any
 import numpy as np
 
 from laserturret.cli import EXIT_NO_ANSWER, EXIT_OK, EXIT_USAGE
+from laserturret.cli._args import (
+    MAX_LAG_S,
+    MAX_MAGNITUDE,
+    MAX_NOISE_DEG,
+    file_path,
+    non_negative,
+    number,
+    participant_problems,
+)
 from laserturret.cli.relloc_demo import register_demo
 from laserturret.config import load_settings
 from laserturret.relloc.participant import ParticipantParams, simulate_run
@@ -39,16 +50,19 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     solve = cmds.add_parser("solve", help="estimate the turret pose in the human frame from a CSV")
     solve.add_argument("pairs", metavar="PAIRS.csv", help="CSV with " + ",".join(COLUMNS))
     solve.add_argument("--json", action="store_true", help="print one JSON object")
-    solve.add_argument("--fix-z", type=float, metavar="Z", help="hold tz at Z metres")
+    solve.add_argument("--fix-z", type=number, metavar="Z", help="hold tz at Z metres")
     solve.set_defaults(func=_solve)
     sim = cmds.add_parser("simulate", help="write a simulated relloc run and print its true pose")
-    sim.add_argument("--out", required=True, metavar="PAIRS.csv", help="CSV file to write")
+    sim.add_argument("--out", required=True, type=file_path, metavar="PAIRS.csv",
+                     help="CSV file to write")
     sim.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    sim.add_argument("--lag", type=float, default=0.25, metavar="S",
-                     help="reaction lag in seconds, negative leads (default 0.25)")
-    sim.add_argument("--noise-deg", type=float, default=2.0, metavar="D",
-                     help="RMS white pointing noise in degrees (default 2)")
-    sim.add_argument("--glances", type=float, default=0.0, metavar="F",
+    sim.add_argument("--lag", type=number, default=0.25, metavar="S",
+                     help=f"reaction lag in seconds, negative leads, |S| <= {MAX_LAG_S:g} "
+                          "(default 0.25)")
+    sim.add_argument("--noise-deg", type=non_negative, default=2.0, metavar="D",
+                     help=f"RMS white pointing noise in degrees, 0 to {MAX_NOISE_DEG:g} "
+                          "(default 2)")
+    sim.add_argument("--glances", type=number, default=0.0, metavar="F",
                      help="fraction of the time spent glancing away (default 0)")
     sim.set_defaults(func=_simulate)
     register_demo(cmds)
@@ -61,12 +75,17 @@ def read_pairs(path: str) -> tuple[np.ndarray[Any, np.dtype[np.float64]], int]:
         _InputError: unreadable file, missing column, malformed row.
     """
     try:
-        with Path(path).open(newline="", encoding="utf-8") as fh:
+        # utf-8-sig: a spreadsheet's byte-order mark is not part of the first column name.
+        with Path(path).open(newline="", encoding="utf-8-sig") as fh:
             reader = csv.reader(fh)
             header = next(reader, None)
             if header is None:
                 raise _InputError(f"{path}: empty file, expected header {','.join(COLUMNS)}")
             names = [h.strip() for h in header]
+            repeated = sorted({c for c in names if c in COLUMNS and names.count(c) > 1})
+            if repeated:
+                raise _InputError(f"{path}: column(s) named more than once: "
+                                  f"{', '.join(repeated)}")
             missing = [c for c in COLUMNS if c not in names]
             if missing:
                 raise _InputError(f"{path}: missing column(s) {', '.join(missing)}")
@@ -77,10 +96,19 @@ def read_pairs(path: str) -> tuple[np.ndarray[Any, np.dtype[np.float64]], int]:
                     continue
                 if len(row) != len(names):
                     raise _InputError(f"{path}:{line}: {len(row)} fields, expected {len(names)}")
-                try:
-                    rows.append([float(row[i]) if row[i].strip() else math.nan for i in index])
-                except ValueError as err:
-                    raise _InputError(f"{path}:{line}: not a number ({err})") from err
+                values: list[float] = []
+                for i, name in zip(index, COLUMNS, strict=True):
+                    try:
+                        value = float(row[i]) if row[i].strip() else math.nan
+                    except ValueError:
+                        raise _InputError(f"{path}:{line}: column {name}: not a number "
+                                          f"({row[i].strip()!r})") from None
+                    if abs(value) > MAX_MAGNITUDE:
+                        # NaN is a gap (skipped); infinity or 1e308 is a broken value.
+                        raise _InputError(f"{path}:{line}: column {name}: {row[i].strip()} "
+                                          f"is out of range (at most {MAX_MAGNITUDE:g})")
+                    values.append(value)
+                rows.append(values)
     except OSError as err:
         raise _InputError(f"{path}: cannot read ({err.strerror or err})") from err
     except UnicodeDecodeError as err:
@@ -97,32 +125,29 @@ def result_json(result: RellocResult) -> dict[str, Any]:
 
     pose = result.pose
     return {
-        "tx": None if pose is None else pose.tx,
-        "ty": None if pose is None else pose.ty,
-        "tz": None if pose is None else pose.tz,
-        "yaw": None if pose is None else pose.yaw,
+        "tx": None if pose is None else num(pose.tx),
+        "ty": None if pose is None else num(pose.ty),
+        "tz": None if pose is None else num(pose.tz),
+        "yaw": None if pose is None else num(pose.yaw),
         "residual_deg": num(result.residual_deg),
         "accepted": result.accepted,
         "reason": result.reason.name.lower(),
         "n_pairs": result.n_pairs,
         "n_rejected": result.n_rejected,
         "n_outliers": result.n_outliers,
-        "lag_s": result.lag_s,
+        "lag_s": num(result.lag_s),
         "sigma": {
             "tx": num(result.sigma_tx_m),
             "ty": num(result.sigma_ty_m),
             "yaw": num(result.sigma_yaw_rad),
         },
-        "span_deg": result.span_deg,
-        "solve_ms": result.solve_ms,
+        "span_deg": num(result.span_deg),
+        "solve_ms": num(result.solve_ms),
     }
 
 
 def _solve(args: argparse.Namespace) -> int:
     cfg = load_settings(args.config).relloc
-    if args.fix_z is not None and not math.isfinite(args.fix_z):
-        print("laserturret: relloc solve: --fix-z must be a finite number", file=sys.stderr)
-        return EXIT_USAGE
     try:
         table, _ = read_pairs(args.pairs)
     except _InputError as err:
@@ -131,7 +156,7 @@ def _solve(args: argparse.Namespace) -> int:
     result = solve_relloc(table[:, 1:4], table[:, 4:7], table[:, 7:10], table[:, 0],
                           config=cfg, fix_z_m=args.fix_z)
     if args.json:
-        print(json.dumps(result_json(result)))
+        print(json.dumps(result_json(result), allow_nan=False))
     elif result.pose is not None:
         p = result.pose
         print(f"pose of base_frame in human_footprint: tx={p.tx:.3f} m ty={p.ty:.3f} m "
@@ -155,9 +180,11 @@ def _solve(args: argparse.Namespace) -> int:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    if not 0.0 <= args.glances < 1.0 or args.noise_deg < 0.0 or args.seed < 0:
-        print("laserturret: relloc simulate: --seed and --noise-deg must be >= 0, --glances in "
-              "[0, 1)", file=sys.stderr)
+    problems = participant_problems(args.lag, args.noise_deg, args.seed)
+    if not 0.0 <= args.glances < 1.0:
+        problems.append(f"--glances must be in [0, 1), got {args.glances:g}")
+    if problems:
+        print(f"laserturret: relloc simulate: {'; '.join(problems)}", file=sys.stderr)
         return EXIT_USAGE
     params = ParticipantParams(lag_s=args.lag, noise_deg=args.noise_deg,
                                glance_fraction=args.glances)
@@ -177,5 +204,5 @@ def _simulate(args: argparse.Namespace) -> int:
     pose = run.true_pose
     print(json.dumps({"tx": pose.tx, "ty": pose.ty, "tz": pose.tz, "yaw": pose.yaw,
                       "lag_s": args.lag, "noise_deg": args.noise_deg, "glances": args.glances,
-                      "seed": args.seed, "n_pairs": len(pairs)}))
+                      "seed": args.seed, "n_pairs": len(pairs)}, allow_nan=False))
     return EXIT_OK

@@ -15,6 +15,7 @@ import math
 import sys
 
 from laserturret.cli import EXIT_NO_ANSWER, EXIT_OK, EXIT_USAGE
+from laserturret.cli._args import participant_problems
 from laserturret.config import Settings, load_settings
 from laserturret.devices.metawear.client import create_imu
 from laserturret.devices.servo_bus import create_servo_bus
@@ -45,9 +46,9 @@ def register_demo(cmds: argparse._SubParsersAction[argparse.ArgumentParser]) -> 
 
 
 def _demo(args: argparse.Namespace) -> int:
-    if args.seed < 0 or not args.noise_deg >= 0.0 or not math.isfinite(args.lag):
-        print("laserturret: relloc demo: --seed and --noise-deg must be >= 0, --lag finite",
-              file=sys.stderr)
+    problems = participant_problems(args.lag, args.noise_deg, args.seed)
+    if problems:
+        print(f"laserturret: relloc demo: {'; '.join(problems)}", file=sys.stderr)
         return EXIT_USAGE
     settings = load_settings(args.config)
     params = ParticipantParams(lag_s=args.lag, noise_deg=args.noise_deg)

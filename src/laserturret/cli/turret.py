@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from laserturret.cli import EXIT_NO_ANSWER, EXIT_OK, EXIT_USAGE
+from laserturret.cli._args import number
 from laserturret.cli.png import colour_scale, write_png
 from laserturret.config import load_settings
 from laserturret.geometry.planes import FLOOR, Plane
@@ -50,7 +51,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
     aim = cmds.add_parser("aim", help="joint angles and beam for a target point in base_frame")
     for axis in ("x", "y", "z"):
-        aim.add_argument(axis, type=float, help=f"target {axis} in base_frame, metres")
+        aim.add_argument(axis, type=number, help=f"target {axis} in base_frame, metres")
     aim.add_argument(
         "--plane", choices=("floor", "wall"), default="floor",
         help="floor: the horizontal plane at height Z; wall: the configured wall plane",
@@ -73,7 +74,10 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 
 def _positive(text: str) -> float:
-    value = float(text)
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}") from None
     if not (math.isfinite(value) and value > 0.0):
         raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
     return value

@@ -9,17 +9,21 @@ file and in the environment.
 
 from __future__ import annotations
 
+import json
 import os
 import tomllib
+import types
+import typing
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import Field, ValidationError
+from pydantic import BaseModel, Field, ValidationError
 from pydantic_settings import (
     BaseSettings,
     PydanticBaseSettingsSource,
     SettingsConfigDict,
+    SettingsError,
 )
 
 from laserturret.config._model import Section
@@ -109,10 +113,54 @@ def _read_toml(path: Path) -> dict[str, Any]:
             return tomllib.load(f)
     except FileNotFoundError as err:
         raise ConfigError(f"{path}: no such config file") from err
+    except IsADirectoryError as err:
+        raise ConfigError(f"{path}: is a directory, not a config file") from err
     except OSError as err:
         raise ConfigError(f"{path}: cannot read: {err.strerror}") from err
+    except UnicodeDecodeError as err:
+        # TOML is UTF-8 by definition: a file in another encoding (or a binary) is not it.
+        raise ConfigError(f"{path}: not UTF-8 text (byte {err.start}: {err.reason}); "
+                          "save it as UTF-8") from err
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"{path}: not valid TOML: {err}") from err
+
+
+def _is_structured(annotation: Any) -> bool:
+    """Whether a field takes a list or table (so an environment value must be JSON)."""
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return True
+    origin = typing.get_origin(annotation)
+    if origin in (tuple, list, dict, set, frozenset):
+        return True
+    if origin in (typing.Union, types.UnionType):
+        return any(_is_structured(a) for a in typing.get_args(annotation))
+    return False
+
+
+def _bad_json_env(environ: Mapping[str, str]) -> str | None:
+    """The first ``LASERTURRET_*`` variable for a list/table key whose value is not JSON."""
+    for key, value in sorted(environ.items()):
+        if not key.startswith(ENV_PREFIX) or key == ENV_CONFIG_FILE:
+            continue
+        model: type[BaseModel] = Settings
+        annotation: Any = None
+        for part in key[len(ENV_PREFIX):].lower().split("__"):
+            field = model.model_fields.get(part)
+            if field is None:
+                annotation = None
+                break
+            annotation = field.annotation
+            if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+                model = annotation
+        if annotation is None or not _is_structured(annotation):
+            continue
+        try:
+            json.loads(value)
+        except ValueError:
+            dotted = key[len(ENV_PREFIX):].lower().replace("__", ".")
+            return (f"environment variable {key}={value!r}: {dotted} is a list or table, "
+                    "so its value must be JSON, e.g. [0.0, 1.0, 0.0] or {\"key\": 1}")
+    return None
 
 
 def _check_env_keys(environ: Mapping[str, str]) -> None:
@@ -155,3 +203,5 @@ def load_settings(path: str | Path | None = None) -> Settings:
         return Settings(**data)
     except ValidationError as err:
         raise ConfigError(_describe(err, origin + " + environment")) from err
+    except SettingsError as err:
+        raise ConfigError(_bad_json_env(os.environ) or f"environment: {err}") from err

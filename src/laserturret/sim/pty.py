@@ -27,6 +27,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import errno
+import fcntl
 import os
 import tty
 from collections.abc import Callable
@@ -47,7 +48,9 @@ class Pty:
 
     Args:
         link: path of a symlink to point at the slave while open (a stale symlink there
-            is replaced; an existing regular file is an error, never overwritten).
+            is replaced; an existing regular file is an error, never overwritten). While
+            open, a lock file next to it (``.NAME.lock``) holds the link: a second
+            simulator on the same link is refused instead of silently taking it over.
     """
 
     def __init__(self, link: str | os.PathLike[str] | None = None) -> None:
@@ -57,6 +60,7 @@ class Pty:
         self._fds: tuple[int, int] | None = None
         self._slave_name = ""
         self._loop: asyncio.AbstractEventLoop | None = None
+        self._lock_fd: int | None = None
 
     @property
     def is_open(self) -> bool:
@@ -86,12 +90,50 @@ class Pty:
         """Create a new pair (raw slave, non-blocking master) and point the link at it.
 
         Raises:
-            DeviceError: ``link`` exists and is not a symlink.
+            DeviceError: ``link`` exists and is not a symlink, its directory does not
+                exist or cannot be written, or another simulator holds it.
         """
         if self._fds is not None:
             return
-        if self.link is not None and self.link.exists() and not self.link.is_symlink():
-            raise DeviceError(f"{self.link} exists and is not a symlink; refusing to replace it")
+        if self.link is not None:
+            if self.link.exists() and not self.link.is_symlink():
+                raise DeviceError(
+                    f"{self.link} exists and is not a symlink; refusing to replace it")
+            if not self.link.parent.is_dir():
+                raise DeviceError(f"link {self.link}: directory {self.link.parent} does not "
+                                  "exist")
+            self._lock_link(self.link)
+        try:
+            self._open_pair()
+        except BaseException:
+            self._unlock_link()
+            raise
+
+    def _lock_link(self, link: Path) -> None:
+        lock = link.with_name(f".{link.name}.lock")
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as err:
+            raise DeviceError(f"link {link}: cannot create {lock} "
+                              f"({err.strerror or err})") from err
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.read(fd, 32).decode(errors="replace").strip() or "?"
+            os.close(fd)
+            raise DeviceError(f"link {link} is held by another simulator (pid {holder}); "
+                              "stop it or choose another --link") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, str(os.getpid()).encode())
+        self._lock_fd = fd
+
+    def _unlock_link(self) -> None:
+        if self._lock_fd is not None:
+            os.close(self._lock_fd)
+            self._lock_fd = None
+
+    def _open_pair(self) -> None:
+        assert self.link is None or self._lock_fd is not None
         master, slave = os.openpty()
         try:
             tty.setraw(slave)
@@ -104,6 +146,11 @@ class Pty:
                     tmp.unlink()
                 os.symlink(name, tmp)
                 os.replace(tmp, self.link)
+        except OSError as err:
+            os.close(master)
+            os.close(slave)
+            raise DeviceError(f"link {self.link}: cannot create it "
+                              f"({err.strerror or err})") from err
         except BaseException:
             os.close(master)
             os.close(slave)
@@ -177,6 +224,7 @@ class Pty:
         self._fds = None
         os.close(slave)
         os.close(master)
+        self._unlock_link()
 
     def __enter__(self) -> Pty:
         self.open()

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from laserturret.devices.kobuki.codec import (
@@ -26,6 +26,7 @@ from laserturret.devices.kobuki.codec import (
     Sound,
     SoundSequenceCommand,
     Udid,
+    checksum,
     decode_commands,
     decode_feedback,
     encode_packet,
@@ -184,7 +185,7 @@ def test_every_corrupted_byte_is_rejected() -> None:
 def test_truncated_packet_does_not_swallow_the_next() -> None:
     good = encode_packet(Current(1, 2))
     f = PacketFinder()
-    # The finder only gives up on the cut frame once its claimed length has arrived.
+    # The finder gives up on the cut frame at the first good packet after its header.
     out = f.feed(REAL_PACKET[:40] + good * 10)
     assert [decode_feedback(p).items for p in out] == [(Current(1, 2),)] * 10
     assert f.truncated == 1 and f.bad_checksum == 0
@@ -254,3 +255,81 @@ def test_each_corrupted_byte_of_any_packet_is_rejected(items: list[object],
     i = data.draw(st.sampled_from([0, 1, *range(3, len(wire))]))
     wire[i] ^= data.draw(st.integers(1, 255))
     assert PacketFinder().feed(bytes(wire)) == []
+
+
+def _yield_points(f: PacketFinder, stream: bytes, ends: list[int],
+                  cuts: list[int]) -> list[int]:
+    """Feed ``stream`` cut at ``cuts`` and every packet end; return, per payload out,
+    the stream offset at which it came out."""
+    out: list[int] = []
+    prev = 0
+    for c in sorted({*(min(c, len(stream)) for c in cuts), *ends, len(stream)}):
+        out += [c] * len(f.feed(stream[prev:c]))
+        prev = c
+    return out
+
+
+def _checksums_by_chance(stream: bytes, at: int) -> bool:
+    """Whether the stray header at ``at`` happens to frame a packet that checks."""
+    n = stream[at + 2]
+    end = at + 4 + n
+    return bool(n) and end <= len(stream) and checksum(stream[at + 2:end]) == 0
+
+
+def _stream(packets: list[bytes], strays: dict[int, bytes]) -> tuple[bytes, list[int], bool]:
+    """Packets with stray bytes before some; the packet ends; whether a stray checks."""
+    stream = b""
+    ends: list[int] = []
+    chance = False
+    for k, pkt in enumerate(packets):
+        stray = strays.get(k, b"")
+        at = len(stream)
+        stream += stray + pkt
+        ends.append(len(stream))
+        if stray:
+            chance = chance or _checksums_by_chance(stream, at)
+    # (a stray framing a good packet of its own is a packet, and may cover real ones)
+    return stream, ends, chance
+
+
+stray_headers = st.integers(0, 255).map(lambda n: b"\xaa\x55" + bytes((n,)))
+
+
+@settings(max_examples=200)
+@given(st.lists(st.lists(commands, min_size=1, max_size=3), min_size=1, max_size=4),
+       st.dictionaries(st.integers(0, 3), stray_headers, min_size=1, max_size=3),
+       st.lists(st.integers(0, 400), max_size=6))
+def test_stray_headers_never_hold_back_a_command(
+        packets: list[list[object]], strays: dict[int, bytes], cuts: list[int]) -> None:
+    # The simulator's direction: after a stray AA 55 <LEN> (line noise, a half-sent
+    # packet), each good packet comes out of the very feed that completes it, not LEN
+    # bytes later.
+    wire = [encode_packet(*p) for p in packets]  # type: ignore[arg-type]
+    stream, ends, chance = _stream(wire, strays)
+    assume(not chance)
+    f = PacketFinder()
+    assert _yield_points(f, stream, ends, cuts) == ends
+
+
+@settings(max_examples=100)
+@given(st.lists(st.lists(feedback, min_size=1, max_size=4), min_size=1, max_size=3),
+       st.dictionaries(st.integers(0, 2), stray_headers, min_size=1, max_size=2),
+       st.lists(st.integers(0, 600), max_size=6))
+def test_stray_header_in_feedback_does_not_stall_the_driver(
+        packets: list[list[object]], strays: dict[int, bytes], cuts: list[int]) -> None:
+    # The driver's direction (the same finder class): the same guarantee for feedback.
+    wire = [encode_packet(*p) for p in packets]  # type: ignore[arg-type]
+    stream, ends, chance = _stream(wire, strays)
+    assume(not chance)
+    f = PacketFinder()
+    assert _yield_points(f, stream, ends, cuts) == ends
+
+
+def test_aa55ff_then_a_stop_gives_the_stop_at_once() -> None:
+    stop = encode_packet(BaseControl(0, 0))
+    f = PacketFinder()
+    assert f.feed(b"\xaa\x55\xff") == []
+    assert [decode_commands(p).items for p in f.feed(stop)] == [(BaseControl(0, 0),)]
+    g = PacketFinder()
+    assert [decode_commands(p).items for p in g.feed(b"\xaa\x55\x80" + stop)] == [
+        (BaseControl(0, 0),)]

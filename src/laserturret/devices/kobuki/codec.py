@@ -597,7 +597,14 @@ class PacketFinder:
             n = buf[i + 2]
             end = i + 4 + n
             if size < end:
-                break
+                if not self._valid_packet_after(i + 1):
+                    break
+                # A stray header (AA 55 FF would hold 259 bytes, 1 s of commands) is
+                # given up on as soon as a complete good packet follows it.
+                if self._fail_end is None:
+                    self._fail_end = end
+                pos = i + 1
+                continue
             if n and checksum(buf[i + 2 : end]) == 0:
                 if self._fail_end is not None:
                     self.truncated += 1
@@ -613,3 +620,16 @@ class PacketFinder:
         if self._fail_end is not None:
             self._fail_end -= pos
         return out
+
+    def _valid_packet_after(self, start: int) -> bool:
+        """Whether a complete packet with a good checksum starts at or after ``start``."""
+        buf = self._buf
+        size = len(buf)
+        j = buf.find(HEADER, start)
+        while j >= 0 and j + 3 <= size:
+            n = buf[j + 2]
+            end = j + 4 + n
+            if n and end <= size and checksum(buf[j + 2 : end]) == 0:
+                return True
+            j = buf.find(HEADER, j + 1)
+        return False
