@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -88,3 +89,46 @@ def test_a_second_simulator_on_a_held_link_is_refused(
     # Once the first is gone, the link is free again.
     with Pty(link):
         assert link.is_symlink()
+
+
+def test_status_lines_and_fault_commands_on_stdin(tmp_path: Path) -> None:
+    link = tmp_path / "ttyDXL"
+    env = {**os.environ, "PYTHONPATH": str(REPO / "src")}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "laserturret", "--log-format", "json", "sim", "servos",
+         "--profile", "mx64-p2", "--link", str(link), "--status-interval", "0.05"],
+        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env=env)
+    assert proc.stdin is not None and proc.stdout is not None
+    try:
+        assert str(link) in proc.stdout.readline()
+        status = json.loads(proc.stdout.readline())
+        for key in ("t_s", "servos", "instructions", "bad_checksums"):
+            assert key in status, key
+        assert set(status["servos"]) == {"1", "2"}
+        assert set(status["servos"]["1"]) >= {"position_deg", "goal_deg", "torque"}
+        port = sdk.PortHandler(str(link))
+        assert port.openPort()
+        ph = sdk.PacketHandler(2.0)
+        # drop 1: the next status packet is lost, so a ping goes unanswered once.
+        proc.stdin.write("drop 1\nbogus 3\n")
+        proc.stdin.flush()
+        while json.loads(proc.stdout.readline())["replies_dropped"] == 0:
+            ph.ping(port, 1)
+        assert any(ph.ping(port, 1)[1] == sdk.COMM_SUCCESS for _ in range(3))
+        port.closePort()
+        proc.stdin.write("unplug 0.2\n")
+        proc.stdin.flush()
+        while json.loads(proc.stdout.readline())["plugged"]:
+            pass
+        while not json.loads(proc.stdout.readline())["plugged"]:
+            pass
+        assert link.is_symlink()
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert proc.returncode == 0
+    assert "'bogus 3': unknown command" in err and "Traceback" not in err

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import itertools
+import json
 import math
 import time
 from collections.abc import AsyncIterator
@@ -30,8 +31,8 @@ from laserturret.devices.kobuki.codec import (
     encode_packet,
 )
 from laserturret.devices.kobuki.odometry import TICK_TO_M
-from laserturret.devices.mobile_base import create_mobile_base
-from laserturret.sim.kobuki import KobukiSim, Pacing, wheel_speeds_mps
+from laserturret.devices.mobile_base import Bumper, create_mobile_base
+from laserturret.sim.kobuki import BUMP_PACKETS, KobukiSim, Pacing, wheel_speeds_mps
 
 EMPTY = KobukiSimConfig(world=SimWorldConfig(walls_m=(), drops_m=()), start_timestamp_ms=65500)
 
@@ -231,3 +232,30 @@ async def test_sim_backend_runs_in_real_time() -> None:
     # it down, so there is no upper bound to break. Every packet is a new stamp.
     assert elapsed_s >= 10 * 0.020 * 0.9
     assert stamps == sorted(set(stamps))
+
+
+async def test_bump_presses_the_bumper_for_a_while_then_releases(
+        sim: KobukiSim, client: Client) -> None:
+    sim.bump(Bumper.LEFT)
+    pressed = []
+    for _ in range(BUMP_PACKETS + 5):
+        basic = decode_feedback(await client.payload()).items[0]
+        assert isinstance(basic, BasicSensorData)
+        pressed.append(basic.bumper)
+        client.send(BaseControl(0, 0))
+    assert pressed[0] == Bumper.LEFT and pressed[-1] == 0
+    assert pressed.count(Bumper.LEFT) in (BUMP_PACKETS - 1, BUMP_PACKETS)
+
+
+async def test_status_is_the_truth_and_the_counters(sim: KobukiSim, client: Client) -> None:
+    client.send(BaseControl(100, 0))
+    for _ in range(20):
+        await client.payload()
+        client.send(BaseControl(100, 0))
+    status = sim.status()
+    assert status["pose"] == {"x_m": round(sim.true_pose.x_m, 6), "y_m": 0.0, "yaw_rad": 0.0}
+    assert status["commands"] == sim.commands_received >= 20
+    assert status["v_mps"] == pytest.approx(0.1)
+    json.dumps(status, allow_nan=False)
+    sim.set_firmware((1, 1, 4))
+    assert sim.status()["firmware"] == "1.1.4"

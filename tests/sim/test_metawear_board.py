@@ -12,6 +12,7 @@ from laserturret.devices.metawear import codec
 from laserturret.errors import DeviceIOError, DeviceNotFoundError
 from laserturret.geometry.frames import quat_from_yaw, quat_tuple
 from laserturret.sim.metawear_board import (
+    LOG_TICK_S,
     EmulatedTransport,
     MetaMotionR,
     ScriptedMotion,
@@ -256,3 +257,18 @@ def test_scripted_motion_refuses_bad_key_frames() -> None:
 def test_time_cannot_go_back(board: MetaMotionR) -> None:
     with pytest.raises(ValueError, match="back"):
         board.advance(-0.1)
+
+
+async def test_logging_time_read_and_remove_all_loggers(board: MetaMotionR) -> None:
+    # What the official SDK sends while it initialises (0b 84) and tears down (0b 0a).
+    host = await Host(board).open()
+    board.advance(1.5)
+    await host.send(H("0b 84"), H("0b 0a"))
+    tick = round(1.5 / LOG_TICK_S)
+    assert host.received == [H("0b 84") + tick.to_bytes(4, "little") + b"\x00"]
+    assert board.unknown_writes == []
+    # The reset UID counts board resets (fe 01).
+    await host.send(H("fe 01"))
+    host = await Host(board).open()
+    await host.send(H("0b 84"))
+    assert host.received[-1][:2] == H("0b 84") and host.received[-1][6] == 1

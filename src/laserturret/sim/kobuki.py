@@ -16,7 +16,9 @@ of the machine; without an answer it waits :data:`LOCKSTEP_IDLE_S` of wall time.
 Simulated time (:meth:`KobukiSim.clock_ns`) is 20 ms per packet in both modes.
 
 Fault hooks: :meth:`KobukiSim.inject_junk`, :meth:`KobukiSim.drop_packets`,
-:meth:`KobukiSim.unplug` / :meth:`KobukiSim.replug`.
+:meth:`KobukiSim.unplug` / :meth:`KobukiSim.replug` (or :meth:`KobukiSim.unplug_for`),
+:meth:`KobukiSim.bump` and :meth:`KobukiSim.set_firmware`; :meth:`KobukiSim.status` is
+a JSON-ready snapshot of the truth and the counters.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ import asyncio
 import contextlib
 import enum
 import math
+import random
 import time
 from pathlib import Path
 
@@ -58,7 +61,7 @@ from laserturret.devices.kobuki.codec import (
 )
 from laserturret.devices.kobuki.driver import KobukiDriver
 from laserturret.devices.kobuki.odometry import TICK_TO_M, WHEELBASE_M
-from laserturret.devices.mobile_base import Clock, Pose2D
+from laserturret.devices.mobile_base import Bumper, Clock, Pose2D
 from laserturret.log import get_logger
 from laserturret.sim.pty import Pty
 from laserturret.sim.world import World
@@ -90,6 +93,10 @@ GYRO_DIGIT_DEG_S = 0.00875
 #: GPIO analog inputs with nothing attached read full scale.
 ANALOG_IDLE = (4095, 4095, 4095, 4095)
 HALF_BASE_MM = 1000 * WHEELBASE_M / 2
+#: An injected bump presses the bumper this long (simulated time): 10 packets, long
+#: enough for any driver to see it, short enough to be a knock, not a wall.
+BUMP_S = 0.2
+BUMP_PACKETS = round(BUMP_S / FEEDBACK_PERIOD_S)
 
 
 class Pacing(enum.Enum):
@@ -151,6 +158,8 @@ class KobukiSim:
         self.world = World.from_config(cfg.world)
         self._pty = Pty(link)
         self._finder = PacketFinder()
+        self._bad_checksums = 0
+        self._junk_bytes = 0
         self._task: asyncio.Task[None] | None = None
         self._answered = asyncio.Event()
         x, y, yaw = cfg.start_pose
@@ -165,6 +174,10 @@ class KobukiSim:
         self._gains = (0, *FACTORY_GAINS)
         self._junk = b""
         self._drop = 0
+        self._bump = Bumper(0)
+        self._bump_until_step = 0
+        self._rng = random.Random(0)
+        self._replug: asyncio.TimerHandle | None = None
         #: The Base Control in force (held until replaced).
         self.command = BaseControl(0, 0)
         #: How many commands (of any kind) arrived.
@@ -197,6 +210,9 @@ class KobukiSim:
 
     async def close(self) -> None:
         """Stop streaming and remove the pty (and its symlink)."""
+        if self._replug is not None:
+            self._replug.cancel()
+            self._replug = None
         if self._task is not None:
             self._task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
@@ -206,6 +222,9 @@ class KobukiSim:
 
     def _plug(self) -> None:
         self._pty.open()
+        # A new connection, a new finder: keep the old one's counters.
+        self._bad_checksums += self._finder.bad_checksum + self._finder.truncated
+        self._junk_bytes += self._finder.junk_bytes
         self._finder = PacketFinder()
         self._pty.add_reader(asyncio.get_running_loop(), self._on_bytes)
 
@@ -215,9 +234,38 @@ class KobukiSim:
         """Send ``data`` before the next packet (line noise, a partial packet...)."""
         self._junk += data
 
+    def inject_random_junk(self, n: int) -> None:
+        """Send ``n`` random bytes before the next packet (line noise)."""
+        self.inject_junk(self._rng.randbytes(n))
+
     def drop_packets(self, n: int) -> None:
         """Do not send the next ``n`` packets (time and motion still advance)."""
         self._drop += n
+
+    def bump(self, bumper: Bumper) -> None:
+        """Press ``bumper`` for :data:`BUMP_S` of simulated time (a knock, no wall)."""
+        self._bump = bumper
+        self._bump_until_step = self._steps + BUMP_PACKETS
+
+    def set_firmware(self, firmware: tuple[int, int, int]) -> None:
+        """Report this firmware version from the next Request Extra on."""
+        self._firmware = firmware
+
+    def unplug_for(self, seconds: float) -> None:
+        """Pull the cable for ``seconds`` of wall time, then plug it back in.
+
+        The robot keeps running, and keeps its counters, meanwhile: a pulled cable,
+        not a power cycle (for that, stop the process and start another).
+        """
+        self.unplug()
+        if self._replug is not None:
+            self._replug.cancel()
+
+        def back() -> None:
+            self._replug = None
+            self.replug()
+
+        self._replug = asyncio.get_running_loop().call_later(seconds, back)
 
     def unplug(self) -> None:
         """Pull the USB cable: pty and link disappear, the robot keeps its last command."""
@@ -245,6 +293,44 @@ class KobukiSim:
     def clock_ns(self) -> int:
         """Simulated time since start: 20 ms per packet. Inject it into clients."""
         return self._steps * FEEDBACK_PERIOD_NS
+
+    def _bumper(self, pose: Pose2D) -> Bumper:
+        pressed = self.world.bumpers(pose)
+        if self._steps < self._bump_until_step:
+            pressed |= self._bump
+        return pressed
+
+    def status(self) -> dict[str, object]:
+        """A JSON-ready snapshot: simulated time, true pose and velocity, counters.
+
+        Keys: ``t_s``, ``pose`` (``x_m``, ``y_m``, ``yaw_rad`` in the world frame),
+        ``v_mps``, ``omega_radps``, ``encoders`` (left, right: the 16-bit counters on
+        the wire), ``packets_sent``, ``packets_dropped``, ``commands``,
+        ``bad_checksums``, ``junk_bytes``, ``bumper``, ``cliff``, ``wheel_drop`` (the
+        wire bit fields), ``plugged``, ``firmware``.
+        """
+        pose = self._pose
+        vl, vr = self._v_left, self._v_right
+        f = self._finder
+        return {
+            "t_s": round(self._steps * FEEDBACK_PERIOD_S, 3),
+            "pose": {"x_m": round(pose.x_m, 6), "y_m": round(pose.y_m, 6),
+                     "yaw_rad": round(pose.yaw_rad, 6)},
+            "v_mps": round(0.5 * (vl + vr), 6),
+            "omega_radps": round((vr - vl) / WHEELBASE_M, 6),
+            "encoders": [math.floor(self._enc_left) & 0xFFFF,
+                         math.floor(self._enc_right) & 0xFFFF],
+            "packets_sent": self.packets_sent,
+            "packets_dropped": self.packets_dropped,
+            "commands": self.commands_received,
+            "bad_checksums": self._bad_checksums + f.bad_checksum + f.truncated,
+            "junk_bytes": self._junk_bytes + f.junk_bytes,
+            "bumper": int(self._bumper(pose)),
+            "cliff": int(self.world.cliffs(pose)),
+            "wheel_drop": int(self.world.wheel_drops(pose)),
+            "plugged": self._pty.is_open,
+            "firmware": ".".join(map(str, self._firmware)),
+        }
 
     # --- command side ------------------------------------------------------------------
 
@@ -333,7 +419,7 @@ class KobukiSim:
         cliffs = self.world.cliffs(pose)
         basic = BasicSensorData(
             timestamp_ms=(self._cfg.start_timestamp_ms + self._steps * 20) & 0xFFFF,
-            bumper=int(self.world.bumpers(pose)),
+            bumper=int(self._bumper(pose)),
             wheel_drop=int(self.world.wheel_drops(pose)),
             cliff=int(cliffs),
             left_encoder=math.floor(self._enc_left) & 0xFFFF,

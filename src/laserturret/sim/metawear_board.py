@@ -57,6 +57,12 @@ REALTIME_STEP_S: Final = 0.005
 """Real-time mode wakes twice per fusion period, so samples leave within ~5 ms."""
 _TIME_EPS_S: Final = 1e-9
 """Slack for float time comparisons (sample times are k * 10 ms)."""
+LOG_TICK_S: Final = 48 / 32768
+"""One tick of the logging clock: 48 / 32768 s (1.46484375 ms), as the SDK counts it."""
+LOGGING_TIME: Final = 0x04
+"""Logging register holding the clock tick and the reset UID (read as ``0b 84``)."""
+LOGGING_REMOVE_ALL: Final = 0x0A
+"""Logging register that removes every logger (``0b 0a``)."""
 
 MMR_MODULES: Final[Mapping[int, bytes | None]] = {
     0x01: bytes.fromhex("0000"),
@@ -294,6 +300,8 @@ class MetaMotionR:
         """Fault hook: False = out of range, connects fail with DeviceNotFoundError."""
         self.data_delay_s = 0.0
         """Fault hook: sensor data (quaternion, button) leaves this much later."""
+        self.reset_uid = 0
+        """Counts board resets; the logging time read reports it (one byte)."""
         self.data_loss_probability = 0.0
         """Fault hook: each sensor-data notification is lost with this probability."""
         self.drop_link_after_writes: int | None = None
@@ -568,11 +576,28 @@ class MetaMotionR:
             handled = self._fusion(register, payload, reply)
         elif module == Module.DEBUG:
             handled = self._debug(register, payload)
+        elif module == Module.LOGGING:
+            handled = self._logging(register, payload, reply)
         else:
             handled = False
         if not handled:
             self.unknown_writes.append(data)
         self._update_ready()
+
+    def _logging(self, register: int, payload: bytes, reply: bool) -> bool:
+        """The logging module, as far as a client's start-up and tear-down use it.
+
+        The official SDK reads the logging clock while it initialises (``0b 84``; the
+        board answers ``0b 84 <u32 tick> <u8 reset uid>``, a tick being
+        :data:`LOG_TICK_S`) and removes every logger when it tears down (``0b 0a``).
+        This emulator keeps no log, so removal has nothing to do.
+        """
+        if register == LOGGING_TIME | codec.READ_BIT and not payload:
+            tick = round(self.t_s / LOG_TICK_S) & 0xFFFFFFFF
+            self._reply(struct.pack("<BBIB", Module.LOGGING, register, tick,
+                                    self.reset_uid), reply)
+            return True
+        return register == LOGGING_REMOVE_ALL and not payload
 
     def _led(self, register: int, payload: bytes) -> bool:
         s = self.state
@@ -646,6 +671,7 @@ class MetaMotionR:
         if register == 0x01 and not payload:
             self.state = BoardState()
             self._was_ready = False
+            self.reset_uid = (self.reset_uid + 1) & 0xFF
             self.drop_link()
         elif register == 0x06 and not payload:
             self.drop_link()

@@ -27,6 +27,7 @@ simulator on its own loop thread with :class:`ThreadedSimServoBus`.
 from __future__ import annotations
 
 import asyncio
+import math
 import random
 import threading
 import time
@@ -365,6 +366,11 @@ class SimServoBus:
         self._reply_handles: set[asyncio.TimerHandle] = set()
         self._held: list[bytes] = []
         self._tx_free_at = 0.0
+        self._start_ns = clock_ns()
+        self._rng = random.Random(0)
+        self._replug: asyncio.TimerHandle | None = None
+        self._drop_replies = 0
+        self.replies_dropped = 0
         self._replies = 0
         self._sync_writes = 0
         self._unsupported = 0
@@ -417,7 +423,68 @@ class SimServoBus:
 
     async def close(self) -> None:
         """Stop answering and remove the pty."""
+        if self._replug is not None:
+            self._replug.cancel()
+            self._replug = None
         self._unplug()
+
+    # --- fault hooks and status (for tools: ``laserturret sim servos``) --------------
+
+    def unplug_for(self, seconds: float) -> None:
+        """Pull the adapter for ``seconds`` of wall time, then plug it back (state kept)."""
+        self._unplug()
+        _LOG.info("sim servo bus unplugged", seconds=seconds)
+        if self._replug is not None:
+            self._replug.cancel()
+
+        def back() -> None:
+            self._replug = None
+            if not self._pty.is_open:
+                self._plug()
+                _LOG.info("sim servo bus replugged", path=self.path)
+
+        assert self._loop is not None
+        self._replug = self._loop.call_later(seconds, back)
+
+    def inject_junk(self, n: int) -> None:
+        """Send ``n`` random bytes to the client now (line noise on the bus)."""
+        self._pty.write(self._rng.randbytes(n))
+
+    def drop_replies(self, n: int) -> None:
+        """Do not send the next ``n`` status packets (as if lost on the wire)."""
+        self._drop_replies += n
+
+    def status(self) -> dict[str, object]:
+        """A JSON-ready snapshot: time since start, each servo, counters.
+
+        Keys: ``t_s``; ``servos`` (by ID: ``position_deg`` and ``goal_deg`` from the
+        centre tick, ``torque``, ``moving``); ``instructions`` (good packets),
+        ``sync_writes``, ``replies``, ``replies_dropped``, ``bad_checksums``,
+        ``junk_bytes``, ``plugged``.
+        """
+        p = self.profile
+        servos: dict[str, object] = {}
+        for servo in self.servos:
+            servos[str(servo.dxl_id)] = {
+                "position_deg": round(math.degrees(
+                    (servo.present_ticks - p.center_tick) * p.rad_per_tick), 3),
+                "goal_deg": round(math.degrees(
+                    (servo.goal_ticks - p.center_tick) * p.rad_per_tick), 3),
+                "torque": servo.torque_enabled,
+                "moving": servo.peek("moving") == 1,
+            }
+        f = self._finder
+        return {
+            "t_s": round((self._clock_ns() - self._start_ns) * 1e-9, 3),
+            "servos": servos,
+            "instructions": f.packets,
+            "sync_writes": self._sync_writes,
+            "replies": self._replies,
+            "replies_dropped": self.replies_dropped,
+            "bad_checksums": f.bad_checksum + f.truncated,
+            "junk_bytes": f.junk_bytes,
+            "plugged": self._pty.is_open,
+        }
 
     async def __aenter__(self) -> SimServoBus:
         await self.start()
@@ -593,6 +660,10 @@ class SimServoBus:
         self._reply_handles.add(handle)
 
     def _send(self, frame: bytes) -> None:
+        if self._drop_replies:
+            self._drop_replies -= 1
+            self.replies_dropped += 1
+            return
         if self._pty.is_open:
             self._pty.write(frame)
             self._replies += 1

@@ -50,6 +50,7 @@ class Module(enum.IntEnum):
     HAPTIC = 0x08
     DATA_PROCESSOR = 0x09
     EVENT = 0x0A
+    LOGGING = 0x0B
     MACRO = 0x0F
     SETTINGS = 0x11
     GYRO = 0x13
