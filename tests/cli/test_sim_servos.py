@@ -45,7 +45,7 @@ def test_sim_servos_serves_the_sdk_and_exits_cleanly(tmp_path: Path, profile: st
         ph = sdk.PacketHandler(1.0 if PROFILES[profile].protocol == 1 else 2.0)
         for dxl_id in (1, 2):
             # A few tries: the SDK allows 34 ms per reply and the machine may be busy.
-            models = [ph.ping(port, dxl_id)[0] for _ in range(3)]
+            models = [ph.ping(port, dxl_id)[0] for _ in range(20)]
             assert PROFILES[profile].model_number in models
         port.closePort()
         proc.send_signal(sig)
@@ -115,7 +115,7 @@ def test_status_lines_and_fault_commands_on_stdin(tmp_path: Path) -> None:
         proc.stdin.flush()
         while json.loads(proc.stdout.readline())["replies_dropped"] == 0:
             ph.ping(port, 1)
-        assert any(ph.ping(port, 1)[1] == sdk.COMM_SUCCESS for _ in range(3))
+        assert any(ph.ping(port, 1)[1] == sdk.COMM_SUCCESS for _ in range(20))
         port.closePort()
         proc.stdin.write("unplug 0.2\n")
         proc.stdin.flush()

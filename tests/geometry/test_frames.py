@@ -130,9 +130,19 @@ def test_batch_matches_single() -> None:
 @given(angle)
 def test_wrap_angle_range(a: float) -> None:
     w = wrap_angle(a)
-    assert -math.pi <= w < math.pi
+    assert -math.pi < w <= math.pi
     assert math.isclose(math.cos(w), math.cos(a), abs_tol=1e-9)
     assert math.isclose(math.sin(w), math.sin(a), abs_tol=1e-9)
+
+
+def test_wrap_angle_is_minus_pi_exclusive_pi_inclusive() -> None:
+    # The mobile-base role's promise, and the one convention everywhere.
+    assert wrap_angle(math.pi) == math.pi
+    assert wrap_angle(-math.pi) == math.pi
+    assert wrap_angle(3 * math.pi) == math.pi
+    assert wrap_angle(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
+    assert math.isnan(wrap_angle(math.inf)) and math.isnan(wrap_angle(math.nan))
+    assert Pose4.from_array([0.0, 0.0, 0.0, -math.pi]).yaw == math.pi
 
 
 @given(poses, points)
@@ -162,5 +172,5 @@ def test_transform_compose_and_inverse(a: Pose4, b: Pose4, pts: np.ndarray) -> N
 
 def test_pose_array_round_trip_wraps_yaw() -> None:
     p = Pose4.from_array([1.0, 2.0, 0.5, 3 * math.pi])
-    assert math.isclose(p.yaw, -math.pi)
+    assert p.yaw == math.pi  # (-pi, pi]: 3 pi wraps to +pi
     np.testing.assert_allclose(p.to_transform().rotation, rot_z(math.pi), atol=1e-12)

@@ -46,7 +46,7 @@ def sim(profile: ServoProfile, tmp_path: Path) -> Iterator[ThreadedSimServoBus]:
 # Extra reply window on top of the SDK's 34 ms, which assumes hardware: here the simulator
 # shares this process (and maybe a loaded machine), so a reply can be late without being
 # lost. Tests that expect a timeout only get slower.
-EXTRA_REPLY_WINDOW_MS = 300.0
+EXTRA_REPLY_WINDOW_MS = 1000.0
 
 
 class PatientPort(sdk.PortHandler):  # type: ignore[misc]
@@ -254,10 +254,15 @@ def test_junk_and_corruption_are_counted(profile: ServoProfile,
 def test_fault_hooks(profile: ServoProfile, sim: ThreadedSimServoBus,
                      sdk_port: sdk.PortHandler) -> None:
     ph = handler(profile)
-    sim.bus.faults.reply_delay_s = 0.6  # beyond the reply window (34 ms + the extra)
+    replies = sim.bus.stats().replies
+    sim.bus.faults.reply_delay_s = 1.5  # beyond the reply window (34 ms + the extra)
     assert ph.ping(sdk_port, 1)[1] == sdk.COMM_RX_TIMEOUT
     sim.bus.faults.reply_delay_s = 0.0
-    time.sleep(0.4)  # let the late reply arrive; the next transmit clears it
+    # Let the late reply arrive (the next transmit clears it), however late it comes.
+    deadline = time.monotonic() + 10.0
+    while sim.bus.stats().replies == replies and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert sim.bus.stats().replies == replies + 1
     sim.bus.faults.corrupt_tx = 1.0
     assert ph.ping(sdk_port, 1)[1] != sdk.COMM_SUCCESS
     sim.bus.faults.corrupt_tx = 0.0

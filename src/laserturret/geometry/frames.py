@@ -196,8 +196,16 @@ def rot_z(yaw_rad: float) -> FloatArray:
 
 
 def wrap_angle(a: float) -> float:
-    """``a`` wrapped to ``[-pi, pi)``."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
+    """``a`` (radians) wrapped to ``(-pi, pi]``: the one convention of the code base.
+
+    ``pi`` stays ``pi`` and ``-pi`` becomes ``pi`` (the mobile-base role promises
+    ``(-pi, pi]``). Exact for any finite input (``math.remainder`` has no rounding
+    error); NaN or an infinity gives NaN.
+    """
+    if not math.isfinite(a):
+        return math.nan
+    wrapped = math.remainder(a, math.tau)
+    return math.pi if wrapped <= -math.pi else wrapped
 
 
 @dataclass(frozen=True, slots=True)
@@ -266,7 +274,7 @@ class Pose4:
 
     @staticmethod
     def from_array(a: ArrayLike) -> Pose4:
-        """From ``[tx, ty, tz, yaw]``; the yaw is wrapped to ``[-pi, pi)``."""
+        """From ``[tx, ty, tz, yaw]``; the yaw is wrapped to ``(-pi, pi]``."""
         v = np.asarray(a, dtype=np.float64)
         return Pose4(float(v[0]), float(v[1]), float(v[2]), wrap_angle(float(v[3])))
 

@@ -64,6 +64,7 @@ from numpy.typing import NDArray
 
 from laserturret.config.geometry import TurretConfig
 from laserturret.errors import UnreachableError
+from laserturret.geometry.frames import wrap_angle
 from laserturret.geometry.planes import FLOOR, Plane, intersect_ray_plane, ray_plane_parameter
 
 FloatArray = NDArray[np.float64]
@@ -249,12 +250,6 @@ class StepDisplacement:
         return max(self.pan_m, self.tilt_m)
 
 
-def _wrap(angle_rad: float) -> float:
-    """``angle_rad`` wrapped into (-pi, pi]."""
-    wrapped = math.remainder(angle_rad, math.tau)
-    return math.pi if wrapped == -math.pi else wrapped
-
-
 class Turret:
     """One pan-tilt turret: forward and inverse kinematics, quantization.
 
@@ -390,7 +385,7 @@ class Turret:
         # The same dot seen with the pan turned half a turn: the target is behind
         # the beam plane's zero, tilt goes the other way (only useful with negative
         # tilt limits).
-        pan_alt = _wrap(pan + math.pi)
+        pan_alt = wrap_angle(pan + math.pi)
         tilt_alt = math.atan2(w_m, -l_m) + arm
         if math.cos(tilt_alt) > HORIZON_EPS:
             joints = lim.admit(pan_alt, tilt_alt)

@@ -62,6 +62,7 @@ from laserturret.devices.kobuki.codec import (
 from laserturret.devices.kobuki.driver import KobukiDriver
 from laserturret.devices.kobuki.odometry import TICK_TO_M, WHEELBASE_M
 from laserturret.devices.mobile_base import Bumper, Clock, Pose2D
+from laserturret.geometry.frames import wrap_angle
 from laserturret.log import get_logger
 from laserturret.sim.pty import Pty
 from laserturret.sim.world import World
@@ -129,10 +130,6 @@ def _clamp(v: int, lo: int, hi: int) -> int:
     return lo if v < lo else hi if v > hi else v
 
 
-def _wrap(a: float) -> float:
-    return math.atan2(math.sin(a), math.cos(a))
-
-
 class KobukiSim:
     """The simulated base. ``start`` opens the pty and streams; ``close`` stops it.
 
@@ -163,7 +160,7 @@ class KobukiSim:
         self._task: asyncio.Task[None] | None = None
         self._answered = asyncio.Event()
         x, y, yaw = cfg.start_pose
-        self._pose = Pose2D(x, y, _wrap(yaw))
+        self._pose = Pose2D(x, y, wrap_angle(yaw))
         self._v_left = self._v_right = 0.0
         self._enc_left = float(cfg.start_encoder_ticks[0])
         self._enc_right = float(cfg.start_encoder_ticks[1])
@@ -402,7 +399,7 @@ class KobukiSim:
         else:
             x = pose.x_m + v * dt * math.cos(th)
             y = pose.y_m + v * dt * math.sin(th)
-        new = Pose2D(x, y, _wrap(th + w * dt))
+        new = Pose2D(x, y, wrap_angle(th + w * dt))
         if self.world.blocks(pose, new):
             # Pushing into a wall: the wheels stall.
             self._v_left = self._v_right = 0.0

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 from laserturret.config.mobile_base import SimWorldConfig
 from laserturret.devices.mobile_base import Bumper, Cliff, Pose2D, WheelDrop
+from laserturret.geometry.frames import wrap_angle
 
 #: Kobuki shell: 351.5 mm diameter.
 ROBOT_RADIUS_M = 0.176
@@ -66,8 +67,7 @@ class World:
             cx, cy = _closest_on_segment(pose.x_m, pose.y_m, s)
             if math.hypot(cx - pose.x_m, cy - pose.y_m) > reach:
                 continue
-            b = math.atan2(cy - pose.y_m, cx - pose.x_m) - pose.yaw_rad
-            b = math.atan2(math.sin(b), math.cos(b))
+            b = wrap_angle(math.atan2(cy - pose.y_m, cx - pose.x_m) - pose.yaw_rad)
             if abs(b) <= CENTRE_SECTOR_RAD:
                 pressed |= Bumper.CENTRE
             elif CENTRE_SECTOR_RAD < b <= math.pi / 2:

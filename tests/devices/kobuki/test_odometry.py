@@ -12,7 +12,6 @@ from laserturret.devices.kobuki.odometry import (
     WHEELBASE_M,
     KobukiOdometry,
     delta16,
-    wrap_angle,
 )
 
 
@@ -29,12 +28,6 @@ def test_delta16_handles_wrap_both_ways() -> None:
     assert delta16(5, 65530) == 11
     assert delta16(65530, 5) == -11
     assert delta16(100, 40) == 60
-
-
-def test_wrap_angle_range() -> None:
-    assert wrap_angle(math.pi) == pytest.approx(math.pi)
-    assert wrap_angle(-math.pi) == pytest.approx(math.pi)
-    assert wrap_angle(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
 
 
 @pytest.mark.parametrize("direction", [1, -1])

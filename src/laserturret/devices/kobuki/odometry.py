@@ -17,6 +17,7 @@ import math
 
 from laserturret.devices.kobuki.codec import BasicSensorData, InertialSensor
 from laserturret.devices.mobile_base import Odometry, Pose2D
+from laserturret.geometry.frames import wrap_angle
 
 #: Wheel angle per encoder tick: 2 pi / (52 ticks * 6545/132 gear ratio).
 TICK_TO_RAD = 0.002436916871363930
@@ -29,14 +30,6 @@ TICK_TO_M = TICK_TO_RAD * WHEEL_RADIUS_M
 CDEG_TO_RAD = math.radians(0.01)
 #: dt used until two distinct firmware timestamps have been seen: the 50 Hz period.
 DEFAULT_DT_S = 0.020
-
-
-def wrap_angle(a_rad: float) -> float:
-    """``a_rad`` wrapped to (-pi, pi]."""
-    w = math.fmod(a_rad + math.pi, 2.0 * math.pi)
-    if w <= 0.0:
-        w += 2.0 * math.pi
-    return w - math.pi
 
 
 def delta16(current: int, last: int) -> int:
