@@ -91,5 +91,15 @@ class MobileBaseConfig(Section):
         0.3, gt=0.0, le=5.0, description="zero velocity when no fresh command came in this time"
     )
     use_gyro_heading: bool = Field(True, description="heading from the gyro, not the encoders")
+    # A lost port is reopened soon (a USB glitch), then at most every 2 s.
+    reconnect_initial_s: float = Field(0.1, ge=0.0, le=60.0, description="first reopen delay")
+    reconnect_max_s: float = Field(2.0, ge=0.0, le=600.0, description="reopen delay cap")
+    reconnect_factor: float = Field(2.0, ge=1.0, le=10.0, description="delay growth per failure")
     control: GoalControlConfig = GoalControlConfig()
     sim: KobukiSimConfig = KobukiSimConfig()
+
+    @model_validator(mode="after")
+    def _ordered(self) -> MobileBaseConfig:
+        if self.reconnect_initial_s > self.reconnect_max_s:
+            raise ValueError("reconnect_initial_s must not exceed reconnect_max_s")
+        return self

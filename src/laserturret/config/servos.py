@@ -65,9 +65,15 @@ class ServosConfig(Section):
     health_period_s: float = Field(
         1.0, gt=0.0, le=60.0,
         description="each joint's health read back once per period (the two alternate)")
+    # A lost adapter is reopened at once-ish (a USB glitch), then at most every 2 s.
+    reconnect_initial_s: float = Field(0.1, ge=0.0, le=60.0, description="first reopen delay")
+    reconnect_max_s: float = Field(2.0, ge=0.0, le=600.0, description="reopen delay cap")
+    reconnect_factor: float = Field(2.0, ge=1.0, le=10.0, description="delay growth per failure")
 
     @model_validator(mode="after")
     def _distinct_ids(self) -> ServosConfig:
         if self.pan.id == self.tilt.id:
             raise ValueError("pan.id and tilt.id must differ")
+        if self.reconnect_initial_s > self.reconnect_max_s:
+            raise ValueError("reconnect_initial_s must not exceed reconnect_max_s")
         return self

@@ -29,6 +29,13 @@ Exceptions
     ``DeviceIOError``; a reply that does not come raises ``DeviceTimeoutError``.
     After a successful start a lost link is never an exception: the implementation
     reconnects with backoff and reports it through :meth:`Imu.link_events`.
+
+Link states
+    :class:`~laserturret.devices.link.LinkState`, shared by every device role: ``IDLE``
+    before start, ``STARTING`` while :meth:`Imu.start` connects and configures,
+    ``STREAMING``, ``RECONNECTING`` from a lost link until a new one streams (each
+    failed attempt is a :class:`LinkEvent` with the same state and its reason),
+    ``FAILED`` after a start that did not complete, ``CLOSING``/``CLOSED``.
 """
 
 from __future__ import annotations
@@ -38,20 +45,11 @@ from collections.abc import AsyncIterator
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
+from laserturret.devices.link import LinkState
 from laserturret.geometry.frames import Quat
 
-
-class LinkState(enum.Enum):
-    """Where the IMU link is. Transitions are reported as :class:`LinkEvent`."""
-
-    DISCONNECTED = "disconnected"
-    """No link; a reconnect is pending (backoff) or start has not run."""
-    CONNECTING = "connecting"
-    """Scanning, connecting, clearing and configuring the board."""
-    STREAMING = "streaming"
-    """Configured; quaternions flow."""
-    CLOSED = "closed"
-    """Closed by the host; terminal."""
+__all__ = ["BatteryState", "ButtonEvent", "Imu", "LedPattern", "LinkEvent", "LinkState",
+           "OrientationSample"]
 
 
 class LedPattern(enum.Enum):
@@ -100,7 +98,10 @@ class BatteryState:
 
 @dataclass(frozen=True, slots=True)
 class LinkEvent:
-    """A link state transition; ``reason`` says why (empty for ordinary steps)."""
+    """A link state transition, or a failed reconnect attempt (same state, new reason).
+
+    ``reason`` says why (empty for ordinary steps).
+    """
 
     state: LinkState
     stamp_ns: int

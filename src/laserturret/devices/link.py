@@ -4,7 +4,7 @@ The servo bus, the mobile base and the IMU all go through the same life cycle::
 
     IDLE --start--> STARTING --ok--> STREAMING <--> RECONNECTING
       |                |                 |               |
-      |             FAILED <-- unexpected error ---------+
+      |      +---> FAILED <-- unexpected error ---------+
       |                |                 |               |
       +---close--------+----> CLOSING ---+---------------+--> CLOSED
 
@@ -15,7 +15,7 @@ The servo bus, the mobile base and the IMU all go through the same life cycle::
   with backoff (:mod:`laserturret.devices.reconnect`); commands are refused meanwhile.
 * ``FAILED``: start-up failed, or the backend's supervisor died of an unexpected
   error; commands are refused until :meth:`close`. Reported in the status, never
-  recovered from by itself.
+  recovered from by itself; a backend may allow :meth:`start` again (the IMU does).
 * ``CLOSING`` / ``CLOSED``: shutting down / shut down (terminal).
 
 :data:`TRANSITIONS` lists every allowed step; :class:`LinkStateMachine` refuses any
@@ -53,7 +53,7 @@ TRANSITIONS: Mapping[LinkState, frozenset[LinkState]] = {
     _S.STARTING: frozenset({_S.STREAMING, _S.FAILED, _S.CLOSING, _S.CLOSED}),
     _S.STREAMING: frozenset({_S.RECONNECTING, _S.FAILED, _S.CLOSING}),
     _S.RECONNECTING: frozenset({_S.STREAMING, _S.FAILED, _S.CLOSING}),
-    _S.FAILED: frozenset({_S.CLOSING, _S.CLOSED}),
+    _S.FAILED: frozenset({_S.STARTING, _S.CLOSING, _S.CLOSED}),
     _S.CLOSING: frozenset({_S.CLOSED}),
     _S.CLOSED: frozenset(),
 }

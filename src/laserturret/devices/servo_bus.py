@@ -20,8 +20,12 @@ Contract (every backend):
   ``time.monotonic_ns()`` the tick meant the command for; it measures lateness.
 * :meth:`ServoBus.status` is a cheap snapshot: state, counters, and the last health
   read-back per joint (position, temperature, voltage, load) taken at a low rate.
-* If the adapter disappears the backend reopens it with backoff and configures the
+* If the adapter disappears the backend reopens it with backoff
+  (:mod:`laserturret.devices.reconnect`, ``servos.reconnect_*``) and configures the
   servos again; commands meanwhile are dropped (counted). Errors never reach the loop.
+* :attr:`ServoBusStatus.state` is a :class:`~laserturret.devices.link.LinkState`
+  (the vocabulary every device role shares): ``STREAMING`` accepts commands,
+  ``RECONNECTING`` drops them, ``FAILED`` is a start-up that did not complete.
 * :meth:`ServoBus.close` (async) parks the joints, turns torque off and releases the
   port and the thread; it does not raise for bus errors (they are logged).
 """
@@ -30,23 +34,14 @@ from __future__ import annotations
 
 import importlib
 from dataclasses import dataclass
-from enum import StrEnum
 from typing import Protocol, runtime_checkable
 
 from laserturret.config.servos import ServosConfig
+from laserturret.devices.link import LinkState
 from laserturret.errors import ConfigError
 
-
-class BusState(StrEnum):
-    """Life cycle of a servo bus."""
-
-    IDLE = "idle"
-    STARTING = "starting"
-    STREAMING = "streaming"
-    RECONNECTING = "reconnecting"
-    CLOSING = "closing"
-    CLOSED = "closed"
-    FAILED = "failed"
+__all__ = ["BACKENDS", "CommandResult", "JointHealth", "LinkState", "ServoBus",
+           "ServoBusStatus", "create_servo_bus"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -82,7 +77,7 @@ class CommandResult:
 class ServoBusStatus:
     """Snapshot of a servo bus (counters since start)."""
 
-    state: BusState
+    state: LinkState
     commands: int
     sent: int
     superseded: int

@@ -67,7 +67,6 @@ from laserturret.log import get_logger
 from laserturret.sim.pty import Pty
 from laserturret.sim.world import World
 
-# Lazy: it follows the logging configuration current when it logs.
 _LOG = get_logger("sim.kobuki")
 
 #: A real Kobuki streams one feedback packet every 20 ms from power-on.

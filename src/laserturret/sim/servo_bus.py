@@ -55,12 +55,12 @@ from laserturret.devices.dynamixel.codec import (
 )
 from laserturret.devices.dynamixel.driver import DynamixelServoBus
 from laserturret.devices.dynamixel.profiles import Register, ServoProfile, get_profile
-from laserturret.devices.servo_bus import BusState, CommandResult, ServoBusStatus
+from laserturret.devices.link import LinkState
+from laserturret.devices.servo_bus import CommandResult, ServoBusStatus
 from laserturret.errors import FramingError
 from laserturret.log import get_logger
 from laserturret.sim.pty import Pty
 
-# Lazy: it follows the logging configuration current when it logs.
 _LOG = get_logger("sim.servo_bus")
 
 
@@ -760,7 +760,7 @@ class SimulatedServoBus:
     def status(self) -> ServoBusStatus:
         """See :meth:`DynamixelServoBus.status`."""
         if self.driver is None:
-            return ServoBusStatus(BusState.IDLE, 0, 0, 0, 0, 0, 0, 0, None, None, None, 0, 0,
+            return ServoBusStatus(LinkState.IDLE, 0, 0, 0, 0, 0, 0, 0, None, None, None, 0, 0,
                                   0, None)
         return self.driver.status()
 

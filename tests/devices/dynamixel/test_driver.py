@@ -8,6 +8,7 @@ import threading
 import time
 from collections.abc import AsyncIterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -20,7 +21,7 @@ from laserturret.devices.dynamixel.profiles import (
     PROFILES,
     ServoProfile,
 )
-from laserturret.devices.servo_bus import BusState, ServoBus, create_servo_bus
+from laserturret.devices.servo_bus import LinkState, ServoBus, create_servo_bus
 from laserturret.errors import ConfigError, DeviceInitError, DeviceNotFoundError
 from laserturret.sim.servo_bus import Faults, SimServoBus, SimulatedServoBus
 
@@ -69,7 +70,7 @@ async def test_start_stream_readback_shutdown(
     sim, bus = rig
     p = sim.profile
     await bus.start()
-    assert bus.state is BusState.STREAMING
+    assert bus.state is LinkState.STREAMING
     for cal in bus.joints:
         servo = sim.servo(cal.dxl_id)
         assert servo.torque_enabled
@@ -109,7 +110,7 @@ async def test_start_stream_readback_shutdown(
     assert health.voltage_v == pytest.approx(12.0) and health.temperature_c == 32.0
 
     await bus.close()
-    assert bus.state is BusState.CLOSED
+    assert bus.state is LinkState.CLOSED
     for cal in bus.joints:
         servo = sim.servo(cal.dxl_id)
         assert not servo.torque_enabled
@@ -154,7 +155,7 @@ async def test_model_mismatch_is_a_clear_error(tmp_path: Path) -> None:
                            match=r"pan servo id 1: register 0 \(model number\) reads 310 "
                                  r"\(MX-64 \(1.0 firmware\)\); config profile 'ax12' expects 12"):
             await bus.start()
-        assert bus.state is BusState.FAILED
+        assert bus.state is LinkState.FAILED
         assert bus._thread is not None and not bus._thread.is_alive()
 
 
@@ -185,15 +186,23 @@ async def test_missing_port(tmp_path: Path) -> None:
 async def test_reopen_with_backoff_after_unplug(tmp_path: Path) -> None:
     async with SimServoBus(MX64_P2, link=tmp_path / "tty") as sim:
         bus = driver(config("mx64-p2"), sim.path)
+        threads: list[threading.Thread] = []
+        to = bus._link_state.to
+
+        def recording_to(*args: Any, **kw: Any) -> None:
+            threads.append(threading.current_thread())
+            to(*args, **kw)
+
+        bus._link_state.to = recording_to  # type: ignore[method-assign]
         await bus.start()
         try:
             await sim.unplug()
             await wait_for(lambda: (bus.command(0.1, 0.2, time.monotonic_ns()) and
-                                    bus.state is BusState.RECONNECTING))
+                                    bus.state is LinkState.RECONNECTING))
             assert not bus.command(0.1, 0.2, time.monotonic_ns()).accepted
             assert bus.status().dropped >= 1
             await sim.replug()
-            await wait_for(lambda: bus.state is BusState.STREAMING)
+            await wait_for(lambda: bus.state is LinkState.STREAMING)
             assert bus.status().reconnects == 1
             # Re-configured from scratch on the new port, and streaming again.
             assert sim.servo(1).status_return_level == 1
@@ -203,6 +212,8 @@ async def test_reopen_with_backoff_after_unplug(tmp_path: Path) -> None:
             assert sim.servo(1).goal_ticks == bus.pan.to_ticks(0.3)
         finally:
             await bus.close()
+        # The worker lost and reopened the port; the state changed on the loop only.
+        assert len(threads) >= 5 and set(threads) == {threading.main_thread()}
 
 
 async def test_config_backend_sim_is_a_servo_bus() -> None:
@@ -217,7 +228,7 @@ async def test_config_backend_sim_is_a_servo_bus() -> None:
         assert bus.status().sent == 1
     finally:
         await bus.close()
-    assert bus.status().state is BusState.CLOSED
+    assert bus.status().state is LinkState.CLOSED
     assert not bus.sim.plugged
     assert not any(t.name == "servo-bus" for t in threading.enumerate())
 
@@ -259,7 +270,7 @@ async def test_bus_faults_during_streaming_are_counted_not_fatal(tmp_path: Path)
                 await wait_for(lambda k=k: bus.status().sent == k + 1, poll_s=0.0005)
             await wait_for(lambda: bus.status().health_failures >= 2)
             st = bus.status()
-            assert st.state is BusState.STREAMING and st.sent == 40
+            assert st.state is LinkState.STREAMING and st.sent == 40
             stats = sim.stats()
             assert stats.bad_checksum + stats.truncated > 0  # damaged SyncWrites refused
             assert 0 < stats.sync_writes < 40
@@ -285,7 +296,7 @@ async def test_torque_goes_off_when_shutdown_trips_over_malformed_replies(
 
         ph.readTxRx = short_reply
         await bus.close()  # never raises for bus errors
-        assert bus.state is BusState.CLOSED
+        assert bus.state is LinkState.CLOSED
         assert bus._thread is not None and not bus._thread.is_alive()
         # Torque off is a write nothing answers: the simulator may read it only now.
         await wait_for(lambda: not any(sim.servo(c.dxl_id).torque_enabled for c in bus.joints))
@@ -311,7 +322,8 @@ def test_reopen_backoff_doubles_up_to_the_cap(monkeypatch: pytest.MonkeyPatch) -
     monkeypatch.setattr(bus, "_startup", startup)
     bus._reconnect()
     assert waits == [0.1, 0.2, 0.4, 0.8, 1.6, 2.0, 2.0, 2.0]
-    assert bus.state is BusState.STREAMING and bus.status().reconnects == 1
+    # The worker streams again (the public state follows on the loop thread).
+    assert bus._worker_mode is LinkState.STREAMING and bus.status().reconnects == 1
     assert "adapter still gone" in (bus.status().last_error or "")
 
 
@@ -329,7 +341,7 @@ async def test_unexpected_worker_error_reopens_instead_of_killing_the_worker(
                            and "injected" in (bus.status().last_error or ""))
             monkeypatch.undo()
             await wait_for(lambda: bus.status().reconnects >= 1
-                           and bus.state is BusState.STREAMING)
+                           and bus.state is LinkState.STREAMING)
             assert bus._thread is not None and bus._thread.is_alive()
             assert bus.command(0.2, 0.3, time.monotonic_ns()).accepted
             await wait_for(lambda: sim.servo(1).goal_ticks == bus.pan.to_ticks(0.2))
@@ -351,7 +363,7 @@ async def test_start_up_survives_a_reply_that_comes_too_late(
         await bus.start()
         try:
             assert faults.late_replies == 0  # the late reply did happen
-            assert bus.state is BusState.STREAMING
+            assert bus.state is LinkState.STREAMING
             for cal in bus.joints:
                 servo = sim.servo(cal.dxl_id)
                 assert servo.torque_enabled and servo.status_return_level == 1

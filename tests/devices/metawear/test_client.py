@@ -247,8 +247,7 @@ async def test_forced_disconnect_then_automatic_reconnect_resumes_stream() -> No
     assert not board.state.fusion_enabled and board.led_on == {}
     assert not any(s.running for s in board.state.sensors.values())
     seen = await wait_state(events, LinkState.STREAMING)
-    assert [e.state for e in seen] == [LinkState.DISCONNECTED, LinkState.CONNECTING,
-                                       LinkState.STREAMING]
+    assert [e.state for e in seen] == [LinkState.RECONNECTING, LinkState.STREAMING]
     assert seen[0].reason == "link lost"
     assert board.connections == 2 and board.streaming
     await run_board(board, 1.0)
@@ -268,7 +267,7 @@ async def test_reconnect_backs_off_while_board_is_out_of_range() -> None:
     board.drop_link()
     seen: list[LinkEvent] = []
     while sum("not advertising" in e.reason for e in seen) < 3:
-        seen += await wait_state(events, LinkState.DISCONNECTED)
+        seen += await wait_state(events, LinkState.RECONNECTING)
     board.advertising = True
     await wait_state(events, LinkState.STREAMING)
     assert imu.stats.links >= 5
@@ -283,8 +282,9 @@ async def test_reconnect_delay_grows_by_the_factor() -> None:
     board.drop_link()
     loop = asyncio.get_running_loop()
     attempts = []
+    await wait_state(events, LinkState.RECONNECTING)  # the loss itself
     while len(attempts) < 5:
-        await wait_state(events, LinkState.CONNECTING)
+        await wait_state(events, LinkState.RECONNECTING)  # one per failed attempt
         attempts.append(loop.time())
     await imu.close()
     # Failures 1, 2, 3, 4 wait 0.08, 0.16 (capped), 0.16, 0.16 s before the next try.
@@ -441,7 +441,7 @@ async def test_stalled_stream_is_treated_as_a_lost_link() -> None:
     await run_board(board, 0.2)
     board.data_loss_probability = 1.0  # the link stays up, the data stops
     await run_board(board, 0.6)
-    seen = await wait_state(events, LinkState.DISCONNECTED)
+    seen = await wait_state(events, LinkState.RECONNECTING)
     assert "stream stalled" in seen[-1].reason
     board.data_loss_probability = 0.0
     await wait_state(events, LinkState.STREAMING)
@@ -457,7 +457,7 @@ async def test_close_during_backoff() -> None:
     states = [imu.link_state]
     await imu.close()
     states.append(imu.link_state)
-    assert states == [LinkState.DISCONNECTED, LinkState.CLOSED]
+    assert states == [LinkState.RECONNECTING, LinkState.CLOSED]
     assert not board.linked
 
 
@@ -468,11 +468,11 @@ async def test_failed_start_can_be_retried() -> None:
     events = imu.link_events()
     with pytest.raises(DeviceNotFoundError):
         await imu.start()
-    assert imu.link_state is LinkState.DISCONNECTED
+    assert imu.link_state is LinkState.FAILED
     board.advertising = True
     await imu.start()
     states = [e.state for e in await wait_state(events, LinkState.STREAMING)]
-    assert states == [LinkState.CONNECTING, LinkState.DISCONNECTED, LinkState.CONNECTING,
+    assert states == [LinkState.STARTING, LinkState.FAILED, LinkState.STARTING,
                       LinkState.STREAMING]
     await imu.close()
 
@@ -484,7 +484,7 @@ async def test_link_lost_while_configuring_is_retried() -> None:
     board.drop_link_after_writes = 30  # the next connection dies during its setup
     board.drop_link()
     seen = await wait_state(events, LinkState.STREAMING)
-    reasons = [e.reason for e in seen if e.state is LinkState.DISCONNECTED]
+    reasons = [e.reason for e in seen if e.state is LinkState.RECONNECTING]
     assert reasons == ["link lost", "link lost while configuring: link lost"]
     assert board.connections == 3 and board.streaming
     await imu.close()

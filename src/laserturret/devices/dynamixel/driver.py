@@ -37,8 +37,9 @@ from laserturret.devices.dynamixel.profiles import (
     ServoProfile,
     get_profile,
 )
+from laserturret.devices.link import LinkState, LinkStateMachine
+from laserturret.devices.reconnect import BackoffPolicy, Reconnector
 from laserturret.devices.servo_bus import (
-    BusState,
     CommandResult,
     JointHealth,
     ServoBusStatus,
@@ -53,7 +54,6 @@ from laserturret.errors import (
 )
 from laserturret.log import get_logger
 
-# Lazy: it follows the logging configuration current when it logs.
 _LOG = get_logger("devices.dynamixel")
 
 
@@ -85,9 +85,6 @@ RETRY_QUIET_S = 0.1
 RETRY_DRAIN_MAX_S = 0.5
 # A command sent more than one 50 Hz tick after its stamp is late.
 LATE_NS = 20_000_000
-# Reopen backoff when the adapter vanished: first retry soon, then at most every 2 s.
-REOPEN_BACKOFF_INITIAL_S = 0.1
-REOPEN_BACKOFF_MAX_S = 2.0
 # Worker idle wake-up when no command arrives, so health reads go on at a standstill.
 IDLE_WAKE_S = 0.1
 # How often the worker logs a summary of anomalies (clamps, late, superseded).
@@ -226,7 +223,13 @@ class DynamixelServoBus:
         self.joints = (self.pan, self.tilt)
         self._clock_ns = clock_ns
         self._late_after_ns = late_after_ns
-        self._state = BusState.IDLE
+        self._link_state = LinkStateMachine("servo bus")
+        # What the worker thread is doing (it must not wait for the loop to learn of a
+        # lost port); the public state follows on the loop thread.
+        self._worker_mode = LinkState.IDLE
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._reconnector = Reconnector(
+            "servo bus", BackoffPolicy.from_config(config), (DeviceError, *_PORT_ERRORS))
         self._queue: queue.SimpleQueue[_Job | _Stop | None] = queue.SimpleQueue()
         self._slot_lock = threading.Lock()
         self._slot: tuple[int, int, int] | None = None
@@ -244,27 +247,32 @@ class DynamixelServoBus:
         self._last_sent_stamp_ns: int | None = None
         self._commands = self._sent = self._superseded = self._late = 0
         self._clamped = self._rejected = self._dropped = 0
-        self._health_reads = self._health_failures = self._reconnects = 0
+        self._health_reads = self._health_failures = 0
 
     # --- event-loop side -----------------------------------------------------------
 
     @property
-    def state(self) -> BusState:
-        """Current life-cycle state."""
+    def _state(self) -> LinkState:
+        return self._link_state.state
+
+    @property
+    def state(self) -> LinkState:
+        """Current life-cycle state (changed on the event-loop thread only)."""
         return self._state
 
     async def start(self) -> None:
         """Open the port and configure both servos (worker thread, acknowledged)."""
         if self._thread is not None:
             raise DeviceError("servo bus already started")
-        self._set_state(BusState.STARTING)
+        self._loop = asyncio.get_running_loop()
+        self._set_state(LinkState.STARTING)
         self._thread = threading.Thread(target=self._run, name="servo-bus", daemon=True)
         self._thread.start()
         try:
             async with asyncio.timeout(START_TIMEOUT_S):
                 await self._submit(self._startup)
         except BaseException as err:
-            self._set_state(BusState.FAILED)
+            self._set_state(LinkState.FAILED, str(err))
             self._last_error = str(err)
             await self._stop_thread()
             if isinstance(err, TimeoutError) and not isinstance(err, DeviceError):
@@ -272,7 +280,8 @@ class DynamixelServoBus:
                     f"servo bus on {self.port_name}: start-up took over {START_TIMEOUT_S} s"
                 ) from err
             raise
-        self._set_state(BusState.STREAMING)
+        self._worker_mode = LinkState.STREAMING
+        self._set_state(LinkState.STREAMING)
 
     def command(self, pan_rad: float, tilt_rad: float, stamp_ns: int) -> CommandResult:
         """Hand both goals to the worker for the next SyncWrite; never blocks or raises."""
@@ -284,7 +293,7 @@ class DynamixelServoBus:
         clamped = pan_c != pan_rad or tilt_c != tilt_rad
         if clamped:
             self._clamped += 1
-        if self._state is not BusState.STREAMING:
+        if self._state is not LinkState.STREAMING:
             self._dropped += 1
             return CommandResult(False, clamped, pan_c, tilt_c)
         goal = (self.pan.to_ticks(pan_c), self.tilt.to_ticks(tilt_c), stamp_ns)
@@ -304,17 +313,17 @@ class DynamixelServoBus:
             last_sent_stamp_ns=self._last_sent_stamp_ns,
             pan=self._health.get("pan"), tilt=self._health.get("tilt"),
             health_reads=self._health_reads, health_failures=self._health_failures,
-            reconnects=self._reconnects, last_error=self._last_error,
+            reconnects=self._reconnector.reconnects, last_error=self._last_error,
         )
 
     async def close(self) -> None:
         """Park both joints, torque off, close the port, join the worker."""
-        if self._thread is None or self._state in (BusState.CLOSED, BusState.FAILED):
+        if self._thread is None or self._state in (LinkState.CLOSED, LinkState.FAILED):
             # Never started, already closed, or start-up failed (which joined the worker).
-            if self._state is BusState.IDLE:
-                self._set_state(BusState.CLOSED)
+            self._set_state(LinkState.CLOSED)
             return
-        self._set_state(BusState.CLOSING)
+        self._set_state(LinkState.CLOSING)
+        self._worker_mode = LinkState.CLOSING
         self._stop.set()
         try:
             async with asyncio.timeout(CLOSE_TIMEOUT_S):
@@ -323,7 +332,7 @@ class DynamixelServoBus:
             _LOG.warning("servo shutdown incomplete", error=str(err))
         finally:
             await self._stop_thread()
-            self._set_state(BusState.CLOSED)
+            self._set_state(LinkState.CLOSED)
 
     async def __aenter__(self) -> DynamixelServoBus:
         await self.start()
@@ -343,11 +352,20 @@ class DynamixelServoBus:
         if self._thread is not None:
             await asyncio.to_thread(self._thread.join)
 
-    def _set_state(self, state: BusState) -> None:
-        if state is not self._state:
-            _LOG.info("servo bus state", old=self._state.value, new=state.value,
-                      port=self.port_name)
-            self._state = state
+    def _set_state(self, state: LinkState, reason: str = "") -> None:
+        self._link_state.to(state, reason, port=self.port_name)
+
+    def _post_state(self, state: LinkState, reason: str = "") -> None:
+        """From the worker: change the public state on the loop thread."""
+        loop = self._loop
+        if loop is None or loop.is_closed():
+            return
+
+        def apply() -> None:
+            # Closing wins over a late report from the worker.
+            if self._state not in (LinkState.CLOSING, LinkState.CLOSED):
+                self._set_state(state, reason)
+        loop.call_soon_threadsafe(apply)
 
     # --- worker thread -------------------------------------------------------------
 
@@ -363,9 +381,9 @@ class DynamixelServoBus:
                 if isinstance(item, _Job):
                     self._run_job(item)
                     continue
-                if self._state is BusState.STREAMING:
+                if self._worker_mode is LinkState.STREAMING:
                     self._stream_step()
-                elif self._state is BusState.RECONNECTING:
+                elif self._worker_mode is LinkState.RECONNECTING:
                     self._reconnect()
         finally:
             self._close_port()
@@ -444,26 +462,26 @@ class DynamixelServoBus:
         self._last_error = f"port {self.port_name} lost: {err}"
         _LOG.warning("servo port lost", port=self.port_name, error=str(err))
         self._close_port()
-        self._set_state(BusState.RECONNECTING)
+        self._worker_mode = LinkState.RECONNECTING
+        self._post_state(LinkState.RECONNECTING, self._last_error)
         self._queue.put(_WAKE)
 
     def _reconnect(self) -> None:
-        backoff = REOPEN_BACKOFF_INITIAL_S
-        while not self._stop.is_set():
-            if self._stop.wait(backoff):
-                return
+        def reopen() -> bool:
             try:
                 self._startup()
             except (DeviceError, *_PORT_ERRORS) as err:
                 self._close_port()
                 self._last_error = f"reopen {self.port_name}: {err}"
-                backoff = min(backoff * 2.0, REOPEN_BACKOFF_MAX_S)
-                continue
-            self._reconnects += 1
-            with self._slot_lock:
-                self._slot = None
-            self._set_state(BusState.STREAMING)
-            return
+                raise
+            return True
+
+        if not self._reconnector.run_blocking(reopen, self._stop):
+            return  # closing
+        with self._slot_lock:
+            self._slot = None
+        self._worker_mode = LinkState.STREAMING
+        self._post_state(LinkState.STREAMING, "reopened")
 
     def _close_port(self) -> None:
         if self._port is not None:

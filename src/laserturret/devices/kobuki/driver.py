@@ -17,7 +17,8 @@ callback and latches; the command watchdog (``watchdog_s``, checked on every pac
 and by the supervisor) replaces a stale command with zero; close, a lost port, a
 feedback timeout and any exception in packet handling send a stop (when the port is
 still there) and zero the command, so nothing resumes by itself after a reconnect.
-A lost port is reopened with exponential backoff. If the supervisor itself dies of an
+A lost port is reopened with backoff (:mod:`laserturret.devices.reconnect`,
+``mobile_base.reconnect_*``). If the supervisor itself dies of an
 unexpected error the driver stops the base and goes to ``FAILED``: every command is
 refused from then on (and :attr:`KobukiDriver.last_error` says why) until ``close``.
 """
@@ -63,6 +64,7 @@ from laserturret.devices.mobile_base import (
     SafetyState,
     WheelDrop,
 )
+from laserturret.devices.reconnect import BackoffPolicy, Reconnector
 from laserturret.errors import (
     DeviceInitError,
     DeviceIOError,
@@ -88,9 +90,6 @@ IDENTIFY_RETRY_S = 0.1
 FEEDBACK_TIMEOUT_S = 0.5
 #: How often the supervisor checks feedback age and the watchdog between packets.
 SUPERVISE_PERIOD_S = 0.05
-#: Reconnect backoff: first retry soon (a USB glitch), then back off to spare the CPU.
-RECONNECT_MIN_S = 0.1
-RECONNECT_MAX_S = 2.0
 #: Closing the transport closes the serial port in an executor; wait this long for it.
 CLOSE_TIMEOUT_S = 1.0
 #: The only firmware major version the official driver (and this one) runs.
@@ -165,6 +164,8 @@ class KobukiDriver:
         self._clock = clock
         self._feedback_timeout_s = feedback_timeout_s
         self._link_state = LinkStateMachine("kobuki")
+        self._reconnector = Reconnector("kobuki", BackoffPolicy.from_config(config),
+                                        (DeviceNotFoundError, DeviceTimeoutError))
         self._transport: asyncio.Transport | None = None
         self._link: _Link | None = None
         self._supervisor: asyncio.Task[None] | None = None
@@ -187,7 +188,6 @@ class KobukiDriver:
         self.latest: dict[type[Feedback], Feedback] = {}
         self.packets = 0
         self.skipped_sub_payloads = 0
-        self.reconnects = 0
         self.watchdog_stops = 0
         #: Packets whose handling raised (each one sent a stop).
         self.handler_errors = 0
@@ -617,25 +617,26 @@ class KobukiDriver:
             self._set_state(LinkState.FAILED, f"supervisor: {type(err).__name__}: {err}")
             self._fail_waiters(DeviceIOError(f"kobuki on {self.port}: driver failed"))
 
+    @property
+    def reconnects(self) -> int:
+        """Successful reconnections so far."""
+        return self._reconnector.reconnects
+
     async def _reconnect(self) -> None:
         await self._drop_transport()
-        delay = RECONNECT_MIN_S
-        attempts = 0
-        while True:
-            attempts += 1
+
+        async def reopen() -> None:
             try:
                 await self._open()
-                break
-            except (DeviceNotFoundError, DeviceTimeoutError):
+            except BaseException:
                 await self._drop_transport()
-            await asyncio.sleep(delay)
-            delay = min(2.0 * delay, RECONNECT_MAX_S)
-        self.reconnects += 1
+                raise
+
+        await self._reconnector.run(reopen)
         self._cmd = STOP
         self._cmd_ns = self._clock()
         self._send(STOP)
-        self._set_state(LinkState.STREAMING)
-        _LOG.info("kobuki reconnected", port=self.port, attempts=attempts)
+        self._set_state(LinkState.STREAMING, "reconnected")
 
 
 def _describe(s: SafetyState) -> str:

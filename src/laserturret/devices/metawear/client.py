@@ -12,7 +12,8 @@ Per connection (a fresh transport each time, see ``transport.py``):
 5. stream: each quaternion is stamped on arrival, the newest is kept for
    :meth:`latest`, every n-th goes to the :meth:`samples` subscribers.
 
-A dropped link is reconnected with exponential backoff; the state changes go to
+A dropped link is reconnected with backoff (:mod:`laserturret.devices.reconnect`); the
+state changes (:class:`~laserturret.devices.link.LinkState`) go to
 :meth:`link_events`. Malformed or unknown notifications are counted and skipped.
 Everything runs on the asyncio loop and never blocks it.
 """
@@ -39,6 +40,7 @@ from laserturret.devices.imu import (
     LinkState,
     OrientationSample,
 )
+from laserturret.devices.link import LinkStateMachine
 from laserturret.devices.metawear import codec
 from laserturret.devices.metawear.codec import (
     BatteryData,
@@ -59,8 +61,11 @@ from laserturret.devices.metawear.transport import (
     TransportFactory,
     bleak_transport_factory,
 )
+from laserturret.devices.reconnect import BackoffPolicy, Reconnector
 from laserturret.errors import DeviceError, DeviceInitError, DeviceIOError, DeviceTimeoutError
 from laserturret.log import get_logger
+
+_LOG = get_logger("imu.metawear")
 
 QUEUE_LEN: Final = 64
 """Per-subscriber queue: ~1.3 s at 50 Hz; a consumer stalled longer wants fresh data."""
@@ -240,14 +245,14 @@ class MetaWearImu(Imu):
         *,
         clock_ns: Callable[[], int] = time.monotonic_ns,
     ) -> None:
-        # Bound here, not at import: structlog binds the configuration current at
-        # bind time, and logging is configured after the modules are imported.
-        self._log = get_logger("imu.metawear")
+        self._log = _LOG
         self._config = config
         self._factory = transport_factory
         self._clock_ns = clock_ns
         self._decimation = max(1, round(codec.FUSION_RATE_HZ / config.sample_rate_hz))
-        self._state = LinkState.DISCONNECTED
+        self._link_state = LinkStateMachine("imu", self._publish_transition)
+        self._reconnector = Reconnector("imu", BackoffPolicy.from_config(config),
+                                        (DeviceError,))
         self._link: _Link | None = None
         self._links = 0
         self._latest: OrientationSample | None = None
@@ -269,6 +274,10 @@ class MetaWearImu(Imu):
     @property
     def link_state(self) -> LinkState:
         return self._state
+
+    @property
+    def _state(self) -> LinkState:
+        return self._link_state.state
 
     @property
     def device_info(self) -> DeviceInfo | None:
@@ -301,18 +310,21 @@ class MetaWearImu(Imu):
         return self._link_hub.iterate()
 
     async def start(self) -> None:
-        if self._state is not LinkState.DISCONNECTED or self._supervisor is not None:
+        if self._state not in (LinkState.IDLE, LinkState.FAILED) or self._supervisor is not None:
             raise RuntimeError(f"start() in state {self._state.value}")
+        self._set_state(LinkState.STARTING)
         try:
             link = await self._connect_once()
         except BaseException as err:
-            self._set_state(LinkState.DISCONNECTED, str(err))
+            self._set_state(LinkState.FAILED, str(err) or type(err).__name__)
             raise
         self._supervisor = asyncio.create_task(self._supervise(link), name="imu-supervisor")
 
     async def close(self) -> None:
-        if self._state is LinkState.CLOSED:
+        if self._state in (LinkState.CLOSED, LinkState.CLOSING):
             return
+        if self._state is not LinkState.IDLE:
+            self._set_state(LinkState.CLOSING)
         if self._supervisor is not None:
             self._supervisor.cancel()
             with contextlib.suppress(asyncio.CancelledError):
@@ -358,11 +370,10 @@ class MetaWearImu(Imu):
     # --- connection life cycle -------------------------------------------------------
 
     def _set_state(self, state: LinkState, reason: str = "") -> None:
-        if state is self._state:
-            return
-        self._log.info("link state", state=state.value, previous=self._state.value, reason=reason)
-        self._state = state
-        self._link_hub.publish(LinkEvent(state, self._clock_ns(), reason))
+        self._link_state.to(state, reason)
+
+    def _publish_transition(self, _old: LinkState, new: LinkState, reason: str) -> None:
+        self._link_hub.publish(LinkEvent(new, self._clock_ns(), reason))
 
     def _live_link(self) -> _Link:
         link = self._link
@@ -370,33 +381,28 @@ class MetaWearImu(Imu):
             raise DeviceIOError(f"IMU link is {self._state.value}")
         return link
 
-    def _backoff_s(self, failures: int) -> float:
-        c = self._config
-        return float(min(c.reconnect_max_s, c.reconnect_initial_s * c.reconnect_factor**failures))
-
     async def _supervise(self, link: _Link) -> None:
-        failures = 0
-        current: _Link | None = link
+        current = link
         while True:
-            if current is not None:
-                await self._watch(current)
-                reason = current.lost_reason
-                await self._drop(current)
-                self._set_state(LinkState.DISCONNECTED, reason)
-                current = None
-            delay = self._backoff_s(failures)
-            self._log.info("reconnecting", in_s=delay, failures=failures)
-            await asyncio.sleep(delay)
-            try:
-                current = await self._connect_once()
-                failures = 0
-            except DeviceError as err:
-                failures += 1
-                self._set_state(LinkState.DISCONNECTED, str(err))
-            except Exception as err:  # a bug must not end reconnecting for good
-                failures += 1
-                self._log.exception("unexpected error while connecting")
-                self._set_state(LinkState.DISCONNECTED, f"unexpected: {err!r}")
+            await self._watch(current)
+            reason = current.lost_reason
+            await self._drop(current)
+            self._set_state(LinkState.RECONNECTING, reason)
+            current = await self._reconnector.run(self._reconnect_once)
+
+    async def _reconnect_once(self) -> _Link:
+        """One attempt; a failure is reported as a link event (the state stays)."""
+        try:
+            return await self._connect_once()
+        except DeviceError as err:
+            self._link_hub.publish(LinkEvent(LinkState.RECONNECTING, self._clock_ns(),
+                                             str(err)))
+            raise
+        except Exception as err:  # a bug must not end reconnecting for good
+            self._log.exception("unexpected error while connecting")
+            reason = f"unexpected: {err!r}"
+            self._link_hub.publish(LinkEvent(LinkState.RECONNECTING, self._clock_ns(), reason))
+            raise DeviceError(reason) from err
 
     async def _watch(self, link: _Link) -> None:
         """Return when the link is lost, or declare it lost when the stream stalls.
@@ -437,7 +443,6 @@ class MetaWearImu(Imu):
         self._links += 1
         link = _Link(number=self._links)
         self._link = link
-        self._set_state(LinkState.CONNECTING)
         transport = self._factory(functools.partial(self._on_lost, link))
         link.transport = transport
         try:

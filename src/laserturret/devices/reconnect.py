@@ -1,0 +1,166 @@
+"""Reconnecting with backoff: one small object for every device driver.
+
+A driver whose link was lost after a successful start calls its connect step again
+and again, waiting longer after each failure (:class:`BackoffPolicy`, from the
+device's ``reconnect_*`` configuration keys), until it succeeds or the driver is
+closed. :class:`Reconnector` holds that loop and its state (:class:`ReconnectState`);
+the drivers only say how to connect and which errors mean "try again". Logging gets
+quieter on repeated failures: the first one is a warning, then one line every
+:data:`LOG_EVERY` failures.
+
+Two runners share the object: :meth:`Reconnector.run` on the event loop (Kobuki,
+MetaWear) and :meth:`Reconnector.run_blocking` on a worker thread (the Dynamixel
+driver, whose vendor SDK blocks), which waits on a ``threading.Event`` so that close
+interrupts the wait at once.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import threading
+from collections.abc import Awaitable, Callable
+from dataclasses import dataclass
+from enum import StrEnum
+from typing import Protocol, TypeVar
+
+from laserturret.log import get_logger
+
+_LOG = get_logger("devices.reconnect")
+
+T = TypeVar("T")
+
+#: After the first failure, log one line every this many failures.
+LOG_EVERY = 10
+
+
+class ReconnectState(StrEnum):
+    """Where a :class:`Reconnector` is."""
+
+    IDLE = "idle"
+    """Not reconnecting (the link is up, or nothing was lost yet)."""
+    WAITING = "waiting"
+    """Backing off before the next attempt."""
+    CONNECTING = "connecting"
+    """An attempt is running."""
+    CONNECTED = "connected"
+    """The last attempt succeeded."""
+    STOPPED = "stopped"
+    """Given up because the driver is closing."""
+
+
+class BackoffConfig(Protocol):
+    """The configuration keys a policy is made from (each device section has them)."""
+
+    @property
+    def reconnect_initial_s(self) -> float: ...
+
+    @property
+    def reconnect_max_s(self) -> float: ...
+
+    @property
+    def reconnect_factor(self) -> float: ...
+
+
+@dataclass(frozen=True, slots=True)
+class BackoffPolicy:
+    """Delay before attempt n+1 after n failures: ``initial * factor**n``, capped.
+
+    The first attempt after a loss waits ``initial_s`` too: a USB adapter that was
+    pulled needs a moment before its device node is back.
+    """
+
+    initial_s: float
+    max_s: float
+    factor: float = 2.0
+
+    def delay_s(self, failures: int) -> float:
+        """Seconds to wait before the next attempt, after ``failures`` failed ones."""
+        return float(min(self.max_s, self.initial_s * self.factor ** min(failures, 64)))
+
+    @staticmethod
+    def from_config(config: BackoffConfig) -> BackoffPolicy:
+        """The policy of a device section's ``reconnect_*`` keys."""
+        return BackoffPolicy(config.reconnect_initial_s, config.reconnect_max_s,
+                             config.reconnect_factor)
+
+
+class Reconnector:
+    """Retry a connect step with backoff until it succeeds (see the module docstring).
+
+    Args:
+        device: what the log lines name.
+        policy: the delays.
+        retry_on: errors that mean "not yet, try again"; any other propagates.
+    """
+
+    def __init__(self, device: str, policy: BackoffPolicy,
+                 retry_on: tuple[type[BaseException], ...]) -> None:
+        self.device = device
+        self.policy = policy
+        self.retry_on = retry_on
+        self.state = ReconnectState.IDLE
+        #: Failed attempts in the current (or last) reconnection.
+        self.failures = 0
+        #: Successful reconnections so far.
+        self.reconnects = 0
+        #: The last error that made an attempt fail.
+        self.last_error: BaseException | None = None
+
+    def _begin(self) -> None:
+        self.failures = 0
+        self.last_error = None
+
+    def _failed(self, err: BaseException) -> None:
+        self.failures += 1
+        self.last_error = err
+        if self.failures == 1 or self.failures % LOG_EVERY == 0:
+            _LOG.warning("reconnect attempt failed", device=self.device,
+                         failures=self.failures, error=f"{type(err).__name__}: {err}",
+                         next_in_s=self.policy.delay_s(self.failures))
+
+    def _succeeded(self) -> None:
+        self.state = ReconnectState.CONNECTED
+        self.reconnects += 1
+        _LOG.info("reconnected", device=self.device, failures=self.failures)
+
+    async def run(self, connect: Callable[[], Awaitable[T]],
+                  sleep: Callable[[float], Awaitable[object]] | None = None) -> T:
+        """Wait, try ``connect``, repeat until it returns; its result.
+
+        Cancelling the task stops it (state ``STOPPED``). ``sleep`` (the test seam)
+        defaults to ``asyncio.sleep`` as it is when the wait begins.
+        """
+        sleep = sleep or asyncio.sleep
+        self._begin()
+        try:
+            while True:
+                self.state = ReconnectState.WAITING
+                await sleep(self.policy.delay_s(self.failures))
+                self.state = ReconnectState.CONNECTING
+                try:
+                    result = await connect()
+                except self.retry_on as err:
+                    self._failed(err)
+                    continue
+                self._succeeded()
+                return result
+        except asyncio.CancelledError:
+            self.state = ReconnectState.STOPPED
+            raise
+
+    def run_blocking(self, connect: Callable[[], T], stop: threading.Event) -> T | None:
+        """The same on a worker thread; None if ``stop`` was set while waiting."""
+        self._begin()
+        while True:
+            self.state = ReconnectState.WAITING
+            if stop.wait(self.policy.delay_s(self.failures)):
+                self.state = ReconnectState.STOPPED
+                return None
+            self.state = ReconnectState.CONNECTING
+            try:
+                result = connect()
+            except self.retry_on as err:
+                self._failed(err)
+                continue
+            self._succeeded()
+            return result
