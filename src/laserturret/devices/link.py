@@ -58,11 +58,6 @@ TRANSITIONS: Mapping[LinkState, frozenset[LinkState]] = {
     _S.CLOSED: frozenset(),
 }
 
-#: States in which a device accepts commands.
-ACCEPTING: frozenset[LinkState] = frozenset({_S.STREAMING})
-#: States after which nothing happens by itself any more.
-TERMINAL: frozenset[LinkState] = frozenset({_S.FAILED, _S.CLOSED})
-
 
 class LinkStateMachine:
     """The current :class:`LinkState` of one device, changed only by allowed steps.
