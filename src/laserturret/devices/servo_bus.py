@@ -40,8 +40,11 @@ from laserturret.config.servos import ServosConfig
 from laserturret.devices.link import LinkState
 from laserturret.errors import ConfigError
 
-__all__ = ["BACKENDS", "CommandResult", "JointHealth", "LinkState", "ServoBus",
+__all__ = ["BACKENDS", "BusState", "CommandResult", "JointHealth", "LinkState", "ServoBus",
            "ServoBusStatus", "create_servo_bus"]
+
+#: The former name of the servo bus's states: the shared vocabulary, same members.
+BusState = LinkState
 
 
 @dataclass(frozen=True, slots=True)
