@@ -116,7 +116,10 @@ async def serve(stop: asyncio.Event, status: Status, handle: Handler,
         _LOG.info("sim fault command", command=line.strip(), done=done)
 
     pending = bytearray()
-    fd = sys.stdin.fileno() if sys.stdin is not None else -1
+    try:
+        fd = sys.stdin.fileno()
+    except (AttributeError, OSError, ValueError):
+        fd = -1  # no standard input (closed, or replaced by an object without a file)
 
     def readable() -> None:
         try:
