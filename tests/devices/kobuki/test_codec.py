@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 
 from laserturret.devices.kobuki.codec import (
@@ -209,6 +209,9 @@ no_header_junk = st.binary(max_size=30).map(lambda b: b.replace(b"\xaa", b"\x00"
                        st.booleans()), min_size=1, max_size=8),
     st.lists(st.integers(0, 2000), max_size=10),
 )
+# The damaged checksum byte of the last packet becomes 0xAA (found under load).
+@example(spec=[([Current(0, 159)], b"", False),
+               ([BasicSensorData(0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 6, 76)], b"", True)], cuts=[])
 def test_stream_with_junk_corruption_and_any_split(
     spec: list[tuple[list[object], bytes, bool]], cuts: list[int]
 ) -> None:
@@ -224,6 +227,10 @@ def test_stream_with_junk_corruption_and_any_split(
             expected.append(tuple(items))
         stream += garbage + bytes(pkt)
         junk += len(garbage)
+    # A good packet last: a damaged one whose checksum byte became 0xAA may be the start
+    # of a header, so the finder classifies it only once more bytes have come.
+    stream += encode_packet(Current(1, 2))
+    expected.append((Current(1, 2),))
     f = PacketFinder()
     out: list[bytes] = []
     prev = 0
