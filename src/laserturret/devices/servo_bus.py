@@ -20,8 +20,12 @@ Contract (every backend):
   ``time.monotonic_ns()`` the tick meant the command for; it measures lateness.
 * :meth:`ServoBus.status` is a cheap snapshot: state, counters, and the last health
   read-back per joint (position, temperature, voltage, load) taken at a low rate.
-* If the adapter disappears the backend reopens it with backoff and configures the
+* If the adapter disappears the backend reopens it with backoff
+  (:mod:`laserturret.devices.reconnect`, ``servos.reconnect_*``) and configures the
   servos again; commands meanwhile are dropped (counted). Errors never reach the loop.
+* :attr:`ServoBusStatus.state` is a :class:`~laserturret.devices.link.LinkState`
+  (the vocabulary every device role shares): ``STREAMING`` accepts commands,
+  ``RECONNECTING`` drops them, ``FAILED`` is a start-up that did not complete.
 * :meth:`ServoBus.close` (async) parks the joints, turns torque off and releases the
   port and the thread; it does not raise for bus errors (they are logged).
 """
@@ -30,23 +34,17 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from enum import StrEnum
 from typing import Protocol, runtime_checkable
 
 from laserturret.config.servos import ServosConfig
 from laserturret.devices.backends import resolve_backend
+from laserturret.devices.link import LinkState
 
+__all__ = ["BACKENDS", "BusState", "CommandResult", "JointHealth", "LinkState", "ServoBus",
+           "ServoBusStatus", "create_servo_bus"]
 
-class BusState(StrEnum):
-    """Life cycle of a servo bus."""
-
-    IDLE = "idle"
-    STARTING = "starting"
-    STREAMING = "streaming"
-    RECONNECTING = "reconnecting"
-    CLOSING = "closing"
-    CLOSED = "closed"
-    FAILED = "failed"
+#: The former name of the servo bus's states: the shared vocabulary, same members.
+BusState = LinkState
 
 
 @dataclass(frozen=True, slots=True)
@@ -82,7 +80,7 @@ class CommandResult:
 class ServoBusStatus:
     """Snapshot of a servo bus (counters since start)."""
 
-    state: BusState
+    state: LinkState
     commands: int
     sent: int
     superseded: int

@@ -24,9 +24,10 @@ from laserturret.config.servos import ServosConfig
 from laserturret.devices.dynamixel.driver import DynamixelServoBus
 from laserturret.devices.dynamixel.profiles import get_profile
 from laserturret.devices.kobuki.driver import KobukiDriver
+from laserturret.devices.link import LinkState
 from laserturret.devices.metawear.client import MetaWearImu
 from laserturret.devices.mobile_base import Clock
-from laserturret.devices.servo_bus import BusState, CommandResult, ServoBusStatus
+from laserturret.devices.servo_bus import CommandResult, ServoBusStatus
 from laserturret.sim.kobuki import KobukiSim
 from laserturret.sim.laser import SimLaserDiode
 from laserturret.sim.metawear_board import MetaMotionR, ScriptedMotion
@@ -37,6 +38,9 @@ SIM_SERVO_BUS = "laserturret.runtime.simulated:SimulatedServoBus"
 SIM_MOBILE_BASE = "laserturret.runtime.simulated:SimulatedKobukiBase"
 SIM_IMU = "laserturret.runtime.simulated:SimulatedImu"
 SIM_LASER = "laserturret.runtime.simulated:SimulatedLaser"
+#: The sim backend's driver waits at least this long for a reply: the simulator answers
+#: from the same event loop, which a busy machine can hold up far beyond the SDK's 34 ms.
+SIM_REPLY_WINDOW_S = 0.5
 
 
 class _LinkDir:
@@ -77,7 +81,8 @@ class SimulatedServoBus:
         if self._links is not None:
             self._links.create()
         await self.sim.start()
-        self.driver = DynamixelServoBus(self.config, port=self.sim.path)
+        self.driver = DynamixelServoBus(self.config, port=self.sim.path,
+                                        min_reply_window_s=SIM_REPLY_WINDOW_S)
         try:
             await self.driver.start()
         except BaseException:
@@ -98,7 +103,7 @@ class SimulatedServoBus:
     def status(self) -> ServoBusStatus:
         """See :meth:`DynamixelServoBus.status`."""
         if self.driver is None:
-            return ServoBusStatus(BusState.IDLE, 0, 0, 0, 0, 0, 0, 0, None, None, None, 0, 0,
+            return ServoBusStatus(LinkState.IDLE, 0, 0, 0, 0, 0, 0, 0, None, None, None, 0, 0,
                                   0, None)
         return self.driver.status()
 

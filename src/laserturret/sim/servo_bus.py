@@ -20,8 +20,9 @@ bytes are garbage to a UART and are dropped and counted (``wrong_baud_bytes``), 
 client at the wrong baud gets no answer, as on a real bus.
 
 Faults (:class:`Faults`): drop or corrupt received/sent bytes with a probability, delay
-every reply, and :meth:`SimServoBus.unplug` / :meth:`SimServoBus.replug` the adapter (the
-pty disappears and comes back at the same link path).
+every reply, hold back the next few replies (a reply that missed the client's window),
+and :meth:`SimServoBus.unplug` / :meth:`SimServoBus.replug` the adapter (the pty
+disappears and comes back at the same link path).
 
 The bus runs on an asyncio loop. Blocking clients (the vendor SDK busy-waits for replies)
 must run in another thread: either call them through ``asyncio.to_thread`` or run the
@@ -31,6 +32,7 @@ simulator on its own loop thread with :class:`ThreadedSimServoBus`.
 from __future__ import annotations
 
 import asyncio
+import math
 import random
 import threading
 import time
@@ -61,7 +63,6 @@ from laserturret.log import get_logger
 from laserturret.sim.line_speed import line_baud_bps
 from laserturret.sim.pty import Pty
 
-# Lazy: it follows the logging configuration current when it logs.
 _LOG = get_logger("sim.servo_bus")
 
 
@@ -87,18 +88,36 @@ THREAD_START_TIMEOUT_S = 5.0
 
 @dataclass
 class Faults:
-    """Fault injection; probabilities per byte, delay per reply. Mutable at run time."""
+    """Fault injection; probabilities per byte, delay per reply. Mutable at run time.
+
+    ``late_replies``: after ``late_after`` more replies, this many replies are held back
+    and sent only when the next instruction arrives, just before its own reply: a
+    reply that missed the client's window and lands in its next transaction's, however
+    fast or slow the machine is.
+    """
 
     drop_rx: float = 0.0
     corrupt_rx: float = 0.0
     drop_tx: float = 0.0
     corrupt_tx: float = 0.0
     reply_delay_s: float = 0.0
+    late_replies: int = 0
+    late_after: int = 0
     seed: int = 0
     _rng: random.Random = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         self._rng = random.Random(self.seed)
+
+    def hold_reply(self) -> bool:
+        """Whether the reply about to be sent is held back (counts the fault down)."""
+        if not self.late_replies:
+            return False
+        if self.late_after:
+            self.late_after -= 1
+            return False
+        self.late_replies -= 1
+        return True
 
     def apply(self, data: bytes, drop: float, corrupt: float) -> bytes:
         """``data`` with bytes dropped and flipped at the given probabilities."""
@@ -346,7 +365,13 @@ class SimServoBus:
         self._loop: asyncio.AbstractEventLoop | None = None
         self._gap_timer: asyncio.TimerHandle | None = None
         self._reply_handles: set[asyncio.TimerHandle] = set()
+        self._held: list[bytes] = []
         self._tx_free_at = 0.0
+        self._start_ns = clock_ns()
+        self._rng = random.Random(0)
+        self._replug: asyncio.TimerHandle | None = None
+        self._drop_replies = 0
+        self.replies_dropped = 0
         self._replies = 0
         self._sync_writes = 0
         self._unsupported = 0
@@ -381,6 +406,7 @@ class SimServoBus:
         for h in self._reply_handles:
             h.cancel()
         self._reply_handles.clear()
+        self._held.clear()
         if self._gap_timer is not None:
             self._gap_timer.cancel()
             self._gap_timer = None
@@ -400,7 +426,68 @@ class SimServoBus:
 
     async def close(self) -> None:
         """Stop answering and remove the pty."""
+        if self._replug is not None:
+            self._replug.cancel()
+            self._replug = None
         self._unplug()
+
+    # --- fault hooks and status (for tools: ``laserturret sim servos``) --------------
+
+    def unplug_for(self, seconds: float) -> None:
+        """Pull the adapter for ``seconds`` of wall time, then plug it back (state kept)."""
+        self._unplug()
+        _LOG.info("sim servo bus unplugged", seconds=seconds)
+        if self._replug is not None:
+            self._replug.cancel()
+
+        def back() -> None:
+            self._replug = None
+            if not self._pty.is_open:
+                self._plug()
+                _LOG.info("sim servo bus replugged", path=self.path)
+
+        assert self._loop is not None
+        self._replug = self._loop.call_later(seconds, back)
+
+    def inject_junk(self, n: int) -> None:
+        """Send ``n`` random bytes to the client now (line noise on the bus)."""
+        self._pty.write(self._rng.randbytes(n))
+
+    def drop_replies(self, n: int) -> None:
+        """Do not send the next ``n`` status packets (as if lost on the wire)."""
+        self._drop_replies += n
+
+    def status(self) -> dict[str, object]:
+        """A JSON-ready snapshot: time since start, each servo, counters.
+
+        Keys: ``t_s``; ``servos`` (by ID: ``position_deg`` and ``goal_deg`` from the
+        centre tick, ``torque``, ``moving``); ``instructions`` (good packets),
+        ``sync_writes``, ``replies``, ``replies_dropped``, ``bad_checksums``,
+        ``junk_bytes``, ``plugged``.
+        """
+        p = self.profile
+        servos: dict[str, object] = {}
+        for servo in self.servos:
+            servos[str(servo.dxl_id)] = {
+                "position_deg": round(math.degrees(
+                    (servo.present_ticks - p.center_tick) * p.rad_per_tick), 3),
+                "goal_deg": round(math.degrees(
+                    (servo.goal_ticks - p.center_tick) * p.rad_per_tick), 3),
+                "torque": servo.torque_enabled,
+                "moving": servo.peek("moving") == 1,
+            }
+        f = self._finder
+        return {
+            "t_s": round((self._clock_ns() - self._start_ns) * 1e-9, 3),
+            "servos": servos,
+            "instructions": f.packets,
+            "sync_writes": self._sync_writes,
+            "replies": self._replies,
+            "replies_dropped": self.replies_dropped,
+            "bad_checksums": f.bad_checksum + f.truncated,
+            "junk_bytes": f.junk_bytes,
+            "plugged": self._pty.is_open,
+        }
 
     async def __aenter__(self) -> SimServoBus:
         await self.start()
@@ -437,6 +524,8 @@ class SimServoBus:
         data = self.faults.apply(data, self.faults.drop_rx, self.faults.corrupt_rx)
         for pkt in self._finder.feed(data):
             assert isinstance(pkt, Instruction)
+            while self._held:
+                self._send(self._held.pop(0))
             self._handle(pkt)
         if self._gap_timer is not None:
             self._gap_timer.cancel()
@@ -560,6 +649,9 @@ class SimServoBus:
         assert self._loop is not None
         frame = encode_status(Status(self.profile.protocol, servo.dxl_id, error, params))
         now = self._loop.time()
+        if self.faults.hold_reply():
+            self._held.append(frame)
+            return
         at = max(now, self._tx_free_at) + servo.return_delay_s + self.faults.reply_delay_s
         if self.wire_timing:
             self._tx_free_at = at + len(frame) * BITS_PER_BYTE / servo.baud_bps
@@ -580,6 +672,10 @@ class SimServoBus:
         self._reply_handles.add(handle)
 
     def _send(self, frame: bytes) -> None:
+        if self._drop_replies:
+            self._drop_replies -= 1
+            self.replies_dropped += 1
+            return
         if self._pty.is_open:
             self._pty.write(frame)
             self._replies += 1

@@ -37,8 +37,9 @@ from laserturret.devices.dynamixel.profiles import (
     ServoProfile,
     get_profile,
 )
+from laserturret.devices.link import LinkState, LinkStateMachine
+from laserturret.devices.reconnect import BackoffPolicy, Reconnector
 from laserturret.devices.servo_bus import (
-    BusState,
     CommandResult,
     JointHealth,
     ServoBusStatus,
@@ -53,7 +54,6 @@ from laserturret.errors import (
 )
 from laserturret.log import get_logger
 
-# Lazy: it follows the logging configuration current when it logs.
 _LOG = get_logger("devices.dynamixel")
 
 
@@ -73,14 +73,18 @@ PARK_TOLERANCE_TICKS = 4
 # After a best-effort write on the failure path, wait for a possible reply (max return
 # delay 508 us + 12 bytes at 57600 bit/s ~ 2.1 ms) and discard it.
 DRAIN_S = 0.005
-# Start-up transactions are retried this often when no valid reply came (bus noise, a
-# busy simulator); a dead servo then costs 3 x 34 ms.
+# Start-up transactions are tried this often when no valid reply came (bus noise, a
+# busy simulator, a reply that came after the SDK stopped waiting); a dead servo then
+# costs 3 x (34 ms + the drain below).
 STARTUP_ATTEMPTS = 3
+# Before a retry the bus must be quiet this long: a late reply to the failed try lands
+# in the drain (and is discarded) instead of in the next transaction's window, where
+# the SDK would read it as the answer. 3 x the SDK's ~34 ms packet timeout.
+RETRY_QUIET_S = 0.1
+# A bus that keeps talking is given up on after this long (the retry then fails cleanly).
+RETRY_DRAIN_MAX_S = 0.5
 # A command sent more than one 50 Hz tick after its stamp is late.
 LATE_NS = 20_000_000
-# Reopen backoff when the adapter vanished: first retry soon, then at most every 2 s.
-REOPEN_BACKOFF_INITIAL_S = 0.1
-REOPEN_BACKOFF_MAX_S = 2.0
 # Worker idle wake-up when no command arrives, so health reads go on at a standstill.
 IDLE_WAKE_S = 0.1
 # How often the worker logs a summary of anomalies (clamps, late, superseded).
@@ -107,6 +111,23 @@ _WAKE = None
 class _Job:
     fn: Callable[[], Any]
     future: concurrent.futures.Future[Any]
+
+
+class _PortHandler(sdk.PortHandler):  # type: ignore[misc]
+    """dynamixel-sdk's port with a floor under the time it waits for each reply."""
+
+    packet_timeout: float  # the SDK's reply window [ms], set by setPacketTimeout*
+
+    def __init__(self, port_name: str, min_window_ms: float) -> None:
+        super().__init__(port_name)
+        self._min_window_ms = min_window_ms
+
+    def setPacketTimeout(self, packet_length: int) -> None:
+        super().setPacketTimeout(packet_length)
+        self.packet_timeout = max(self.packet_timeout, self._min_window_ms)
+
+    def setPacketTimeoutMillis(self, msec: float) -> None:
+        super().setPacketTimeoutMillis(max(msec, self._min_window_ms))
 
 
 class JointCalibration:
@@ -182,21 +203,33 @@ class DynamixelServoBus:
         port: serial device to open instead of ``config.port`` (the simulator's pty).
         clock_ns: monotonic clock for lateness and health stamps.
         late_after_ns: a command written later than this after its stamp is late.
+        min_reply_window_s: the shortest time the SDK waits for a reply; ``None`` keeps
+            its own (~34 ms plus the bytes' time). A simulator that shares the
+            client's event loop on a busy machine needs more.
     """
 
     def __init__(self, config: ServosConfig, port: str | None = None,
                  clock_ns: Callable[[], int] = time.monotonic_ns,
-                 late_after_ns: int = LATE_NS) -> None:
+                 late_after_ns: int = LATE_NS,
+                 min_reply_window_s: float | None = None) -> None:
         self.config = config
         self.profile = get_profile(config.profile)
         self.port_name = port if port is not None else config.port
+        self._min_reply_window_ms = (0.0 if min_reply_window_s is None
+                                     else 1000.0 * min_reply_window_s)
         self.baud = config.baud or self.profile.default_baud
         self.pan = JointCalibration("pan", config.pan, self.profile)
         self.tilt = JointCalibration("tilt", config.tilt, self.profile)
         self.joints = (self.pan, self.tilt)
         self._clock_ns = clock_ns
         self._late_after_ns = late_after_ns
-        self._state = BusState.IDLE
+        self._link_state = LinkStateMachine("servo bus")
+        # What the worker thread is doing (it must not wait for the loop to learn of a
+        # lost port); the public state follows on the loop thread.
+        self._worker_mode = LinkState.IDLE
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._reconnector = Reconnector(
+            "servo bus", BackoffPolicy.from_config(config), (DeviceError, *_PORT_ERRORS))
         self._queue: queue.SimpleQueue[_Job | _Stop | None] = queue.SimpleQueue()
         self._slot_lock = threading.Lock()
         self._slot: tuple[int, int, int] | None = None
@@ -214,27 +247,32 @@ class DynamixelServoBus:
         self._last_sent_stamp_ns: int | None = None
         self._commands = self._sent = self._superseded = self._late = 0
         self._clamped = self._rejected = self._dropped = 0
-        self._health_reads = self._health_failures = self._reconnects = 0
+        self._health_reads = self._health_failures = 0
 
     # --- event-loop side -----------------------------------------------------------
 
     @property
-    def state(self) -> BusState:
-        """Current life-cycle state."""
+    def _state(self) -> LinkState:
+        return self._link_state.state
+
+    @property
+    def state(self) -> LinkState:
+        """Current life-cycle state (changed on the event-loop thread only)."""
         return self._state
 
     async def start(self) -> None:
         """Open the port and configure both servos (worker thread, acknowledged)."""
         if self._thread is not None:
             raise DeviceError("servo bus already started")
-        self._set_state(BusState.STARTING)
+        self._loop = asyncio.get_running_loop()
+        self._set_state(LinkState.STARTING)
         self._thread = threading.Thread(target=self._run, name="servo-bus", daemon=True)
         self._thread.start()
         try:
             async with asyncio.timeout(START_TIMEOUT_S):
                 await self._submit(self._startup)
         except BaseException as err:
-            self._set_state(BusState.FAILED)
+            self._set_state(LinkState.FAILED, str(err))
             self._last_error = str(err)
             await self._stop_thread()
             if isinstance(err, TimeoutError) and not isinstance(err, DeviceError):
@@ -242,7 +280,8 @@ class DynamixelServoBus:
                     f"servo bus on {self.port_name}: start-up took over {START_TIMEOUT_S} s"
                 ) from err
             raise
-        self._set_state(BusState.STREAMING)
+        self._worker_mode = LinkState.STREAMING
+        self._set_state(LinkState.STREAMING)
 
     def command(self, pan_rad: float, tilt_rad: float, stamp_ns: int) -> CommandResult:
         """Hand both goals to the worker for the next SyncWrite; never blocks or raises."""
@@ -254,7 +293,7 @@ class DynamixelServoBus:
         clamped = pan_c != pan_rad or tilt_c != tilt_rad
         if clamped:
             self._clamped += 1
-        if self._state is not BusState.STREAMING:
+        if self._state is not LinkState.STREAMING:
             self._dropped += 1
             return CommandResult(False, clamped, pan_c, tilt_c)
         goal = (self.pan.to_ticks(pan_c), self.tilt.to_ticks(tilt_c), stamp_ns)
@@ -274,17 +313,17 @@ class DynamixelServoBus:
             last_sent_stamp_ns=self._last_sent_stamp_ns,
             pan=self._health.get("pan"), tilt=self._health.get("tilt"),
             health_reads=self._health_reads, health_failures=self._health_failures,
-            reconnects=self._reconnects, last_error=self._last_error,
+            reconnects=self._reconnector.reconnects, last_error=self._last_error,
         )
 
     async def close(self) -> None:
         """Park both joints, torque off, close the port, join the worker."""
-        if self._thread is None or self._state in (BusState.CLOSED, BusState.FAILED):
+        if self._thread is None or self._state in (LinkState.CLOSED, LinkState.FAILED):
             # Never started, already closed, or start-up failed (which joined the worker).
-            if self._state is BusState.IDLE:
-                self._set_state(BusState.CLOSED)
+            self._set_state(LinkState.CLOSED)
             return
-        self._set_state(BusState.CLOSING)
+        self._set_state(LinkState.CLOSING)
+        self._worker_mode = LinkState.CLOSING
         self._stop.set()
         try:
             async with asyncio.timeout(CLOSE_TIMEOUT_S):
@@ -293,7 +332,7 @@ class DynamixelServoBus:
             _LOG.warning("servo shutdown incomplete", error=str(err))
         finally:
             await self._stop_thread()
-            self._set_state(BusState.CLOSED)
+            self._set_state(LinkState.CLOSED)
 
     async def __aenter__(self) -> DynamixelServoBus:
         await self.start()
@@ -313,11 +352,20 @@ class DynamixelServoBus:
         if self._thread is not None:
             await asyncio.to_thread(self._thread.join)
 
-    def _set_state(self, state: BusState) -> None:
-        if state is not self._state:
-            _LOG.info("servo bus state", old=self._state.value, new=state.value,
-                      port=self.port_name)
-            self._state = state
+    def _set_state(self, state: LinkState, reason: str = "") -> None:
+        self._link_state.to(state, reason, port=self.port_name)
+
+    def _post_state(self, state: LinkState, reason: str = "") -> None:
+        """From the worker: change the public state on the loop thread."""
+        loop = self._loop
+        if loop is None or loop.is_closed():
+            return
+
+        def apply() -> None:
+            # Closing wins over a late report from the worker.
+            if self._state not in (LinkState.CLOSING, LinkState.CLOSED):
+                self._set_state(state, reason)
+        loop.call_soon_threadsafe(apply)
 
     # --- worker thread -------------------------------------------------------------
 
@@ -333,9 +381,9 @@ class DynamixelServoBus:
                 if isinstance(item, _Job):
                     self._run_job(item)
                     continue
-                if self._state is BusState.STREAMING:
+                if self._worker_mode is LinkState.STREAMING:
                     self._stream_step()
-                elif self._state is BusState.RECONNECTING:
+                elif self._worker_mode is LinkState.RECONNECTING:
                     self._reconnect()
         finally:
             self._close_port()
@@ -414,26 +462,26 @@ class DynamixelServoBus:
         self._last_error = f"port {self.port_name} lost: {err}"
         _LOG.warning("servo port lost", port=self.port_name, error=str(err))
         self._close_port()
-        self._set_state(BusState.RECONNECTING)
+        self._worker_mode = LinkState.RECONNECTING
+        self._post_state(LinkState.RECONNECTING, self._last_error)
         self._queue.put(_WAKE)
 
     def _reconnect(self) -> None:
-        backoff = REOPEN_BACKOFF_INITIAL_S
-        while not self._stop.is_set():
-            if self._stop.wait(backoff):
-                return
+        def reopen() -> bool:
             try:
                 self._startup()
             except (DeviceError, *_PORT_ERRORS) as err:
                 self._close_port()
                 self._last_error = f"reopen {self.port_name}: {err}"
-                backoff = min(backoff * 2.0, REOPEN_BACKOFF_MAX_S)
-                continue
-            self._reconnects += 1
-            with self._slot_lock:
-                self._slot = None
-            self._set_state(BusState.STREAMING)
-            return
+                raise
+            return True
+
+        if not self._reconnector.run_blocking(reopen, self._stop):
+            return  # closing
+        with self._slot_lock:
+            self._slot = None
+        self._worker_mode = LinkState.STREAMING
+        self._post_state(LinkState.STREAMING, "reopened")
 
     def _close_port(self) -> None:
         if self._port is not None:
@@ -448,7 +496,7 @@ class DynamixelServoBus:
     # --- start-up and shutdown (worker thread) ---------------------------------------
 
     def _open(self) -> None:
-        port = sdk.PortHandler(self.port_name)
+        port = _PortHandler(self.port_name, self._min_reply_window_ms)
         try:
             ok = port.setBaudRate(self.baud)
         except _PORT_ERRORS as err:
@@ -470,33 +518,74 @@ class DynamixelServoBus:
                      else self._ph.getRxPacketError(error))
         return DeviceInitError(f"{cal.name} servo id {cal.dxl_id}: {what}: {came_back}")
 
-    def _retry(self, call: Callable[[], tuple[Any, ...]]) -> tuple[Any, ...]:
-        """Call an SDK transaction, again if no (valid) reply came; return the last try."""
-        out = call()
-        for _ in range(STARTUP_ATTEMPTS - 1):
-            if out[-2] not in (sdk.COMM_RX_TIMEOUT, sdk.COMM_RX_CORRUPT):
+    def _retry(self, call: Callable[[], tuple[Any, ...]],
+               reply_size: int | None = None) -> tuple[Any, ...]:
+        """Call an SDK transaction, again if no valid reply came; return the last try.
+
+        Retried: no reply, a corrupt one, one the SDK trips over (IndexError/ValueError:
+        a stale or short packet) and, for reads (``reply_size``), one of the wrong
+        length, which is the answer to an earlier transaction. Before each retry the
+        port is drained until quiet and flushed, so that the late reply cannot answer
+        the retry. The last try's malformed-reply exception propagates.
+        """
+        for attempt in range(1, STARTUP_ATTEMPTS + 1):
+            try:
+                out = call()
+            except _MALFORMED_REPLY as err:
+                if attempt == STARTUP_ATTEMPTS:
+                    raise
+                _LOG.info("servo start-up: malformed reply, retrying",
+                          error=f"{type(err).__name__}: {err}", attempt=attempt)
+                self._drain_late_replies()
+                continue
+            result = out[-2]
+            bad_length = (reply_size is not None and result == sdk.COMM_SUCCESS
+                          and len(out[0]) != reply_size)
+            if not (bad_length or result in (sdk.COMM_RX_TIMEOUT, sdk.COMM_RX_CORRUPT)) \
+                    or attempt == STARTUP_ATTEMPTS:
+                return out
+            self._drain_late_replies()
+        raise AssertionError("unreachable: the last attempt returns or raises")
+
+    def _drain_late_replies(self) -> None:
+        """Discard bytes until the bus has been quiet for RETRY_QUIET_S, then flush."""
+        ser = self._port.ser
+        start = last = time.monotonic()
+        while True:
+            now = time.monotonic()
+            if now - last >= RETRY_QUIET_S or now - start >= RETRY_DRAIN_MAX_S:
                 break
-            out = call()
-        return out
+            # ser.timeout is SERIAL_POLL_WAIT_S: each read sleeps in select(), briefly.
+            if ser.read(ser.in_waiting or 1):
+                last = time.monotonic()
+        self._port.clearPort()
 
     def _read(self, cal: JointCalibration, reg: Register) -> int:
         data, result, error = self._retry(
-            lambda: self._ph.readTxRx(self._port, cal.dxl_id, reg.address, reg.size))
+            lambda: self._ph.readTxRx(self._port, cal.dxl_id, reg.address, reg.size),
+            reg.size)
         if result != sdk.COMM_SUCCESS or error or len(data) != reg.size:
             raise self._fail(cal, f"read register {reg.address} ({reg.name})", result, error)
         return int.from_bytes(bytes(data), "little", signed=reg.signed)
 
     def _write_verified(self, cal: JointCalibration, reg: Register, value: int) -> None:
         raw = list(value.to_bytes(reg.size, "little", signed=reg.signed))
-        result, error = self._retry(
-            lambda: self._ph.writeTxRx(self._port, cal.dxl_id, reg.address, reg.size, raw))
-        if result != sdk.COMM_SUCCESS or error:
-            raise self._fail(cal, f"write register {reg.address} ({reg.name}) = {value}",
-                             result, error)
-        back = self._read(cal, reg)
-        if back != value:
-            raise DeviceInitError(f"{cal.name} servo id {cal.dxl_id}: register {reg.address} "
-                                  f"({reg.name}): wrote {value}, read back {back}")
+        for attempt in range(1, STARTUP_ATTEMPTS + 1):
+            result, error = self._retry(
+                lambda: self._ph.writeTxRx(self._port, cal.dxl_id, reg.address, reg.size,
+                                           raw))
+            if result != sdk.COMM_SUCCESS or error:
+                raise self._fail(cal, f"write register {reg.address} ({reg.name}) = {value}",
+                                 result, error)
+            back = self._read(cal, reg)
+            if back == value:
+                return
+            if attempt < STARTUP_ATTEMPTS:
+                # A stale reply of the right length answers the read-back with another
+                # register's value (Protocol 1.0 has no sequence number): try again.
+                self._drain_late_replies()
+        raise DeviceInitError(f"{cal.name} servo id {cal.dxl_id}: register {reg.address} "
+                              f"({reg.name}): wrote {value}, read back {back}")
 
     def _write_maybe_answered(self, cal: JointCalibration, reg: Register, value: int) -> None:
         """Write when the servo may or may not answer (its reply level is unknown).
