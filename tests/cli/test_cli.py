@@ -12,12 +12,7 @@ from typing import Any
 
 import pytest
 
-from laserturret.cli import COMMAND_MODULES, build_parser, main, relloc_demo
-from laserturret.config import Settings
-from laserturret.config.imu import ImuConfig
-from laserturret.devices.dynamixel.driver import DynamixelServoBus
-from laserturret.devices.metawear.client import MetaWearImu, create_imu
-from laserturret.devices.mobile_base import create_mobile_base
+from laserturret.cli import COMMAND_MODULES, build_parser, main
 from laserturret.sim.servo_bus import SimServoBus
 
 SRC = Path(__file__).resolve().parents[2] / "src"
@@ -60,10 +55,10 @@ def test_servo_bus_on_a_missing_port_exits_3(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:
     port = _no_such_port(tmp_path)
-    # The demo's servo bus is the real Dynamixel driver on a port that is not there.
-    monkeypatch.setattr(relloc_demo, "create_servo_bus",
-                        lambda cfg: DynamixelServoBus(cfg, port=port))
-    assert main(["relloc", "demo"]) == 3
+    # The daemon's servo bus is the real Dynamixel driver on a port that is not there.
+    monkeypatch.setenv("LASERTURRET_SERVOS__BACKEND", "dynamixel")
+    monkeypatch.setenv("LASERTURRET_SERVOS__PORT", port)
+    assert main(["run", "draw"]) == 3
     err = capsys.readouterr().err
     assert "device failed to start" in err and port in err and "Traceback" not in err
 
@@ -71,14 +66,11 @@ def test_servo_bus_on_a_missing_port_exits_3(
 def test_imu_that_is_not_there_exits_3(
         monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
     address = "C0:FF:EE:00:00:01"
-
-    def real_board(cfg: ImuConfig, **_: object) -> MetaWearImu:
-        # The BLE backend for a board that does not advertise (or no Bluetooth at all).
-        return create_imu(cfg.model_copy(update={"backend": "metawear", "address": address,
-                                                 "scan_timeout_s": 0.2}))
-
-    monkeypatch.setattr(relloc_demo, "create_imu", real_board)
-    assert main(["relloc", "demo"]) == 3
+    # The BLE backend for a board that does not advertise (or no Bluetooth at all).
+    monkeypatch.setenv("LASERTURRET_IMU__BACKEND", "metawear")
+    monkeypatch.setenv("LASERTURRET_IMU__ADDRESS", address)
+    monkeypatch.setenv("LASERTURRET_IMU__SCAN_TIMEOUT_S", "0.2")
+    assert main(["run", "draw"]) == 3
     err = capsys.readouterr().err
     assert "device failed to start" in err and address in err and "Traceback" not in err
 
@@ -86,18 +78,10 @@ def test_imu_that_is_not_there_exits_3(
 def test_mobile_base_on_a_missing_port_exits_3(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
         capsys: pytest.CaptureFixture[str]) -> None:
-    # No command drives the base yet (the daemon will): start the configured base
-    # inside a command, as the daemon will, and check how the CLI reports it.
     port = _no_such_port(tmp_path)
-
-    async def start_base(settings: Settings, *_: object) -> dict[str, object]:
-        base = create_mobile_base(settings.mobile_base.model_copy(
-            update={"backend": "kobuki", "port": port}))
-        await base.start()
-        raise AssertionError("the base started on a missing port")
-
-    monkeypatch.setattr(relloc_demo, "_run", start_base)
-    assert main(["relloc", "demo"]) == 3
+    monkeypatch.setenv("LASERTURRET_MOBILE_BASE__BACKEND", "kobuki")
+    monkeypatch.setenv("LASERTURRET_MOBILE_BASE__PORT", port)
+    assert main(["run", "draw"]) == 3
     err = capsys.readouterr().err
     assert "device failed to start" in err and port in err and "Traceback" not in err
 
