@@ -108,7 +108,8 @@ def test_status_lines_and_fault_commands_on_stdin(tmp_path: Path) -> None:
         assert set(status["servos"]) == {"1", "2"}
         assert set(status["servos"]["1"]) >= {"position_deg", "goal_deg", "torque"}
         port = sdk.PortHandler(str(link))
-        assert port.openPort()
+        # The simulated bus answers only at its servos' baud (the MX-64 2.0 default).
+        assert port.openPort() and port.setBaudRate(57600)
         ph = sdk.PacketHandler(2.0)
         # drop 1: the next status packet is lost, so a ping goes unanswered once.
         proc.stdin.write("drop 1\nbogus 3\n")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from laserturret.runtime import tick as tick_module
@@ -66,3 +68,28 @@ async def test_default_clock_is_perf_counter(monkeypatch: pytest.MonkeyPatch) ->
 def test_rate_must_be_positive() -> None:
     with pytest.raises(ValueError, match="rate_hz"):
         Ticker(0.0)
+
+
+class CoarseTime(FakeTime):
+    """Timers that wake on the next whole millisecond, as epoll's do."""
+
+    async def sleep(self, dt: float) -> None:
+        if dt <= 0.0:
+            self.now += 0.00001  # one loop turn
+        else:
+            self.now = math.ceil((self.now + dt) * 1000.0) / 1000.0 + 0.00002
+
+
+async def test_spinning_the_last_millisecond_beats_the_timer_granularity() -> None:
+    t, u = CoarseTime(), CoarseTime()
+    t.now = u.now = 100.0003
+    plain = Ticker(50.0, clock=t.clock, sleep=t.sleep)
+    spun = Ticker(50.0, clock=u.clock, sleep=u.sleep, spin_s=0.001)
+    async for _ in plain.run(50):
+        t.work(0.0031)
+    async for _ in spun.run(50):
+        u.work(0.0031)
+    assert plain.stats().lateness_p50_ms > 0.5   # up to a whole millisecond late
+    assert spun.stats().lateness_max_ms < 0.05
+    with pytest.raises(ValueError, match="spin_s"):
+        Ticker(50.0, spin_s=0.02)

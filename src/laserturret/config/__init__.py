@@ -82,6 +82,11 @@ class LoopConfig(Section):
     event_loop: Literal["uvloop", "asyncio"] = Field(
         "uvloop", description="uvloop (default) or the standard asyncio loop"
     )
+    spin_ms: float = Field(
+        1.0, ge=0.0, lt=20.0,
+        description="yield to the loop for the last this-much before each tick's deadline "
+                    "(timers wake at 1 ms granularity); 0: sleep all the way",
+    )
 
 
 class Settings(BaseSettings):

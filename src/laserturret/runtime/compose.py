@@ -197,6 +197,7 @@ def build_models(settings: Settings) -> Models:
         base_config=settings.mobile_base,
         runtime=settings.runtime,
         rate_hz=settings.loop.rate_hz,
+        tick_spin_s=settings.loop.spin_ms / 1e3,
         wall=turret.wall if turret.wall is not None else Plane.make(
             settings.turret.wall.point_m, settings.turret.wall.normal),
         park=JointAngles(math.radians(settings.servos.pan.park_deg),

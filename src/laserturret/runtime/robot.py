@@ -101,6 +101,7 @@ class Models:
     base_config: MobileBaseConfig
     runtime: RuntimeConfig
     rate_hz: float
+    tick_spin_s: float
     wall: Plane
     park: JointAngles
 
@@ -186,7 +187,7 @@ class Robot:
         self.counters = Counters()
         self.beam = BeamState()
         self.clock_ns = clock_ns
-        self.ticker = Ticker(models.rate_hz)
+        self.ticker = Ticker(models.rate_hz, spin_s=models.tick_spin_s)
         #: Where the laser should be; ``None`` keeps the beam off.
         self.laser_target: Target | None = None
         #: The beam may go to the configured wall (``follow-arm --wall``).

@@ -47,6 +47,11 @@ class Ticker:
     accumulate into drift. When the loop falls behind by a whole period or more, the
     missed ticks are skipped and counted as overruns: bursting to catch up would
     spam the servos with stale targets.
+
+    Both event loops wake timers at millisecond granularity (epoll's timeout), so a plain
+    sleep lands up to 1 ms late. With ``spin_s`` the ticker sleeps until that long before
+    the deadline and then yields to the loop (``sleep(0)``: other callbacks still run)
+    until the deadline: sub-millisecond lateness for about ``spin_s / 2`` of CPU a tick.
     """
 
     def __init__(
@@ -54,11 +59,15 @@ class Ticker:
         rate_hz: float,
         clock: Callable[[], float] | None = None,
         sleep: Callable[[float], Awaitable[None]] = asyncio.sleep,
+        spin_s: float = 0.0,
     ) -> None:
         """``clock`` (seconds; ``time.perf_counter`` by default) and ``sleep`` are
         injectable so that tests drive time instead of waiting for it."""
         if not rate_hz > 0.0:
             raise ValueError("rate_hz must be positive")
+        if not 0.0 <= spin_s < 1.0 / rate_hz:
+            raise ValueError("spin_s must lie in [0, period)")
+        self.spin_s = spin_s
         self.period_s = 1.0 / rate_hz
         self._clock = clock if clock is not None else time.perf_counter
         self._sleep = sleep
@@ -73,8 +82,11 @@ class Ticker:
         index = 0
         while count is None or self.ticks < count:
             now = clock()
-            if now < deadline:
-                await self._sleep(deadline - now)
+            if now < deadline - self.spin_s:
+                await self._sleep(deadline - self.spin_s - now)
+                now = clock()
+            while now < deadline:
+                await self._sleep(0.0)
                 now = clock()
             behind = int((now - deadline) / self.period_s)
             if behind > 0:
