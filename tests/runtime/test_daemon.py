@@ -41,12 +41,16 @@ def fast_settings(**extra: dict[str, Any]) -> Settings:
 
 async def run_daemon(daemon: Daemon, *, when: Callable[[Transition], bool] | None = None,
                      then: Callable[[Daemon, asyncio.Event], Any] | None = None) -> RunReport:
-    """Run ``daemon``; when a transition matches ``when``, call ``then``."""
+    """Run ``daemon``; at the first transition that matches ``when``, call ``then``."""
     stop = asyncio.Event()
     pending: list[asyncio.Task[Any]] = []
 
+    fired: list[Transition] = []
+
     def listener(t: Transition) -> None:
-        if when is not None and then is not None and when(t):
+        # Once: the first transition that matches (a retried phase is not hit again).
+        if when is not None and then is not None and not fired and when(t):
+            fired.append(t)
             result = then(daemon, stop)
             if asyncio.iscoroutine(result):
                 pending.append(asyncio.ensure_future(result))
