@@ -18,7 +18,7 @@ class ImuConfig(Section):
     ``sample_rate_hz`` on the host.
     """
 
-    backend: Literal["sim", "metawear"] = "sim"
+    backend: Literal["sim", "metawear", "replay"] = "sim"
     address: str | None = Field(None, description="BLE address; None = find by name")
     name: str = Field("MetaWear", min_length=1, description="advertised name if no address")
     adapter: str | None = Field(None, description="BlueZ adapter, e.g. hci0; None = default")

@@ -19,7 +19,7 @@ class LaserConfig(Section):
     ``on_command`` / ``off_command``. ``sim``: the simulated diode.
     """
 
-    backend: Literal["sim", "none", "kobuki", "serial"] = "sim"
+    backend: Literal["sim", "none", "kobuki", "serial", "replay"] = "sim"
     kobuki_output: int = Field(0, ge=0, le=3, description="Kobuki digital output channel")
     port: str = Field("/dev/laser", description="serial backend: the microcontroller's port")
     baud: int = Field(9600, gt=0, description="serial backend: bit/s")

@@ -81,7 +81,7 @@ class KobukiSimConfig(Section):
 class MobileBaseConfig(Section):
     """The Kobuki base."""
 
-    backend: Literal["sim", "kobuki"] = "sim"
+    backend: Literal["sim", "kobuki", "replay"] = "sim"
     port: str = Field("/dev/kobuki", description="serial port (ignored by the sim)")
     max_speed_mps: float = Field(
         0.14, gt=0.0, le=0.7, description="|v| limit (thesis 0.14; the base can do 0.7)"

@@ -47,7 +47,7 @@ class ServosConfig(Section):
     ``None`` keeps what the servo has (AX: compliance; MX: PID, see reference 7.2/8.2).
     """
 
-    backend: Literal["sim", "dynamixel"] = "sim"
+    backend: Literal["sim", "dynamixel", "replay"] = "sim"
     port: str = Field("/dev/dynamixel", description="serial adapter (ignored by the sim)")
     profile: Literal["ax12", "mx64-p1", "mx64-p2", "mx64-p2-p1"] = Field(
         "mx64-p2", description="mx64-p2-p1: 2.0 firmware speaking Protocol 1.0")

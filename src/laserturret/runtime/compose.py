@@ -4,7 +4,9 @@ Geometry and relloc take plain frozen values (a :class:`Turret`, a :class:`Point
 :class:`SolverSettings`); they never read config nor fall back to a default one. The
 functions here build them from the validated sections, and the device roles from the
 backend registries of ``devices/`` plus the simulated backends of
-:mod:`laserturret.runtime.simulated` (imported only when a ``sim`` backend is chosen).
+:mod:`laserturret.runtime.simulated` (imported only when a ``sim`` backend is chosen) and
+the ``replay`` backends of :mod:`laserturret.runtime.replay`, which take their data from
+the :class:`DeviceContext` given to :func:`build_devices`.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
+from typing import Protocol
 
 import numpy as np
 
@@ -126,13 +129,26 @@ def build_pairing_buffer(cfg: RellocConfig) -> PairingBuffer:
     return PairingBuffer(cfg.buffer_capacity, cfg.max_gap_s)
 
 
-# Each role's registry: the hardware backends of devices/ and the simulated composite.
+# Each role's registry: the hardware backends of devices/, the simulated composite and
+# the player of a recording.
 SERVO_BACKENDS = {**servo_role.BACKENDS,
-                  "sim": "laserturret.runtime.simulated:SimulatedServoBus"}
+                  "sim": "laserturret.runtime.simulated:SimulatedServoBus",
+                  "replay": "laserturret.runtime.replay.backends:ReplayServoBus"}
 MOBILE_BASE_BACKENDS = {**base_role.BACKENDS,
-                        "sim": "laserturret.runtime.simulated:SimulatedKobukiBase"}
-IMU_BACKENDS = {**imu_role.BACKENDS, "sim": "laserturret.runtime.simulated:SimulatedImu"}
-LASER_BACKENDS = {**laser_role.BACKENDS, "sim": "laserturret.runtime.simulated:SimulatedLaser"}
+                        "sim": "laserturret.runtime.simulated:SimulatedKobukiBase",
+                        "replay": "laserturret.runtime.replay.backends:ReplayMobileBase"}
+IMU_BACKENDS = {**imu_role.BACKENDS, "sim": "laserturret.runtime.simulated:SimulatedImu",
+                "replay": "laserturret.runtime.replay.backends:ReplayImu"}
+LASER_BACKENDS = {**laser_role.BACKENDS, "sim": "laserturret.runtime.simulated:SimulatedLaser",
+                  "replay": "laserturret.runtime.replay.backends:ReplayLaser"}
+
+
+class DeviceContext(Protocol):
+    """What some backends need beyond their config section (the recording a ``replay``
+    backend plays): handed to each device once it is built."""
+
+    def attach(self, device: object) -> None:
+        """Give ``device`` what it needs, if it is one of this context's backends."""
 
 
 def build_servo_bus(cfg: ServosConfig) -> servo_role.ServoBus:
@@ -200,13 +216,17 @@ def build_models(settings: Settings) -> Models:
     )
 
 
-def build_devices(settings: Settings, clock_ns: Callable[[], int] = time.monotonic_ns
-                  ) -> Devices:
-    """The four device roles of ``settings`` (not started)."""
+def build_devices(settings: Settings, clock_ns: Callable[[], int] = time.monotonic_ns,
+                  *, context: DeviceContext | None = None) -> Devices:
+    """The four device roles of ``settings`` (not started), each given ``context``."""
     base = build_mobile_base(settings.mobile_base, clock_ns)
-    return Devices(
+    devices = Devices(
         servos=build_servo_bus(settings.servos),
         base=base,
         imu=build_imu(settings.imu, clock_ns),
         laser=build_laser(settings.laser, base),
     )
+    if context is not None:
+        for device in (devices.servos, devices.base, devices.imu, devices.laser):
+            context.attach(device)
+    return devices

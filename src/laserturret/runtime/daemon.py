@@ -41,7 +41,7 @@ from laserturret.runtime.demos import (
 from laserturret.runtime.demos.common import DemoOutcome
 from laserturret.runtime.demos.machine import StateMachine, Transition
 from laserturret.runtime.recording import RunRecorder
-from laserturret.runtime.robot import DemoAborted, Robot, ShutdownReport
+from laserturret.runtime.robot import DemoAborted, Devices, Robot, ShutdownReport
 from laserturret.runtime.systemd import Notifier
 from laserturret.runtime.world import SimTruth, SimWorld, build_world, simulated
 
@@ -138,17 +138,17 @@ class Daemon:
     """One run of one demo on one robot (see the module docstring).
 
     Build it, then ``await run(stop)``; ``stop`` is set by the signal handlers.
-    Construction builds the devices (not started) and, when they are all simulated, the
-    world around them.
+    Construction builds the devices (not started; ``devices`` gives them instead, as
+    replay does) and, when they are all simulated, the world around them.
     """
 
     def __init__(self, settings: Settings, options: RunOptions, *,
-                 notifier: Notifier | None = None) -> None:
+                 notifier: Notifier | None = None, devices: Devices | None = None) -> None:
         if options.demo not in DEMO_NAMES:
             raise ValueError(f"unknown demo {options.demo!r}")
         self.settings = settings
         self.options = options
-        self.devices = build_devices(settings)
+        self.devices = build_devices(settings) if devices is None else devices
         self.models = build_models(settings)
         self.world: SimWorld | None = (
             build_world(settings, self.devices, options.demo, options.seed, wall=options.wall)
@@ -262,6 +262,8 @@ class Daemon:
             lambda cue: recorder_.on_cue(f"cue: {cue.value}", self.robot.clock_ns()))
 
     async def _close_recording(self) -> None:
+        if self.recorder is not None:
+            await self.recorder.close()
         if self.sink is not None:
             # Closing joins the writer thread (it flushes the last chunk): off the loop.
             await asyncio.to_thread(self.sink.close)

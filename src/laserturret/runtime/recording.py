@@ -5,11 +5,16 @@ file, the Foxglove live server, or both). The sink never blocks and never raises
 writing happens in its own thread. What costs the tick most is building the Foxglove
 scene messages, so the per-tick streams (IMU, pointing, laser target and joints,
 odometry, frames) go every tick and the scene entities, base feedback and truth at
-:data:`SCENE_EVERY` ticks.
+:data:`SCENE_EVERY` ticks. Two tasks follow the IMU's own streams, for replay: every
+sample it delivers (the decimated stream relloc pairs, beside the newest sample each
+tick saw) and the button's events.
 """
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
+from collections import deque
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -20,6 +25,7 @@ from laserturret.runtime.demos.machine import Transition
 from laserturret.runtime.targets import NoRelloc
 
 if TYPE_CHECKING:
+    from laserturret.devices.imu import OrientationSample
     from laserturret.relloc.pairing import PairSet
     from laserturret.relloc.solver import RellocResult
     from laserturret.runtime.robot import Robot
@@ -27,6 +33,8 @@ if TYPE_CHECKING:
 
 #: Scene entities, base feedback and truth every this many ticks (10 Hz at 50 Hz).
 SCENE_EVERY = 5
+#: IMU samples remembered as logged, so the tick's and the subscription's are not doubled.
+_LOGGED_SAMPLES = 16
 
 
 class RunRecorder:
@@ -41,6 +49,15 @@ class RunRecorder:
         self._ticks = 0
         self._last_sample: int | None = None
         self._last_health: dict[str, int] = {}
+        self._logged: deque[tuple[int, int]] = deque(maxlen=_LOGGED_SAMPLES)
+        #: Replay needs what the IMU delivered (the decimated stream relloc pairs) and the
+        #: button events: both subscribed now, before the devices start; they end when the
+        #: IMU closes.
+        self._watchers: list[asyncio.Task[None]] = []
+        with contextlib.suppress(RuntimeError):  # no running loop: ticks only
+            loop = asyncio.get_running_loop()
+            self._watchers = [loop.create_task(self._watch_samples(), name="record-imu"),
+                              loop.create_task(self._watch_buttons(), name="record-button")]
 
     # --- observer hooks (called by the robot) ------------------------------------
 
@@ -51,7 +68,7 @@ class RunRecorder:
         sample = r.devices.imu.latest()
         if sample is not None and sample.stamp_ns != self._last_sample:
             self._last_sample = sample.stamp_ns
-            log(ch.IMU, ch.imu(sample.q_world_sensor, sample.seq, sample.link), sample.stamp_ns)
+            self._log_sample(sample)
             p = r.pointed
             if p is not None:
                 floor_base = None
@@ -93,9 +110,36 @@ class RunRecorder:
         detail = ", ".join(f"{k}={v}" for k, v in t.info.items()) or None
         self.sink.log(ch.STATE, ch.state(t.demo, t.old or None, t.new, detail), t.stamp_ns)
 
+    async def close(self) -> None:
+        """Stop following the IMU's streams (they end by themselves when it closes)."""
+        for task in self._watchers:
+            task.cancel()
+        for task in self._watchers:
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+        self._watchers.clear()
+
     def on_cue(self, text: str, now_ns: int) -> None:
         """Something the user was told (a log line in the recording)."""
         self.sink.log(ch.LOG, ch.log_message(now_ns, "info", text), now_ns)
+
+    # --- the IMU's own streams ---------------------------------------------------
+
+    def _log_sample(self, sample: OrientationSample) -> None:
+        key = (sample.link, sample.seq)
+        if key in self._logged:
+            return
+        self._logged.append(key)
+        self.sink.log(ch.IMU, ch.imu(sample.q_world_sensor, sample.seq, sample.link),
+                      sample.stamp_ns)
+
+    async def _watch_samples(self) -> None:
+        async for sample in self.robot.devices.imu.samples():
+            self._log_sample(sample)
+
+    async def _watch_buttons(self) -> None:
+        async for event in self.robot.devices.imu.button_events():
+            self.sink.log(ch.IMU_BUTTON, ch.imu_button(event.pressed), event.stamp_ns)
 
     # --- pieces -------------------------------------------------------------------
 
