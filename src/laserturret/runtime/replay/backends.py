@@ -16,9 +16,10 @@ clock and cannot be sped up.
 
 What comes from the recording: the IMU's samples (``samples()`` yields the ones the
 recorded IMU delivered: every ``round(100 Hz / sample_rate_hz)``-th fusion sample, as
-the MetaWear client decimates; ``latest()`` gives the sample the recorded robot saw at
-its tick nearest to now, so the replayed tick sees what the recorded one saw even
-when the two ticks are some milliseconds apart), its button events, the base's odometry and sensors,
+the MetaWear client decimates; ``latest()`` gives, tick by tick, the sample the
+recorded robot saw at its tick, so the replayed robot sees the recorded sequence even
+when its ticks run some milliseconds apart from the recorded ones or skip on a loaded
+machine), its button events, the base's odometry and sensors,
 the servos' read-backs. What the robot sends (servo goals, velocities, the laser, LED
 and haptic cues, sounds) is accepted and counted, and changes nothing that is played:
 the recording is the world. The base's ``reset_odometry`` re-bases the recorded track
@@ -83,6 +84,9 @@ FEEDBACK_TIMEOUT_S = 0.5
 #: Past the recording's last odometry the base reports at this period (s), as a Kobuki
 #: does (50 Hz feedback).
 TAIL_PERIOD_S = 0.02
+#: The replayed IMU's view follows the recorded ticks one by one while at most this many
+#: behind (0.5 s at 50 Hz); farther behind, samples are skipped to catch up.
+MAX_BEHIND_TICKS = 25
 #: The battery a replayed bracelet reports (the recording does not hold one).
 BATTERY = (100, 4.2)
 
@@ -177,10 +181,20 @@ class _ReplayDevice:
         ctx = self.context
         return 0 if ctx is None else bisect.bisect_right(ctx.stamps(items), ctx.elapsed_ns())
 
-    async def _play(self, items: Sequence[T], restamp: Callable[[T, int], T]
-                    ) -> AsyncIterator[T]:
-        """The ``items`` that arrive after now, at their times, restamped; ends at close."""
-        first = self._now_index(items)
+    def _play(self, items: Sequence[T], restamp: Callable[[T, int], T]) -> AsyncIterator[T]:
+        """The ``items`` that arrive after now (from the start when not started yet), at
+        their times, restamped; the iterator ends at close."""
+        ctx = self.context
+        if ctx is None:
+            first = len(items)
+        elif ctx.start_ns is None:
+            first = bisect.bisect_left(ctx.stamps(items), 0)
+        else:
+            first = self._now_index(items)
+        return self._player(items, restamp, first)
+
+    async def _player(self, items: Sequence[T], restamp: Callable[[T, int], T],
+                      first: int) -> AsyncIterator[T]:
         for i in range(first, len(items)):
             ctx = self._ctx()
             t_ns = ctx.stamps(items)[i]
@@ -199,6 +213,8 @@ class ReplayImu(_ReplayDevice):
         self.config = config
         self.decimation = max(1, round(FUSION_RATE_HZ / config.sample_rate_hz))
         self._delivered: tuple[OrientationSample, ...] | None = None
+        self._tick_cursor = -1
+        self._last_call_ns: int | None = None
         self.led_patterns: list[LedPattern] = []
         self.haptic_pulses = 0
 
@@ -213,21 +229,43 @@ class ReplayImu(_ReplayDevice):
         return Timeline() if self.context is None else self.context.timeline
 
     def latest(self) -> OrientationSample | None:
-        """The newest recorded sample by now (restamped), or None."""
+        """The sample the recorded robot saw at the recorded tick this call stands for
+        (restamped), or None; see :meth:`_recorded_tick`."""
         if self.context is None or not self.started:
             return None
         ctx, timeline = self.context, self.context.timeline
         samples = timeline.imu
-        period = ctx.tick_period_ns
-        if period is None:
+        if ctx.tick_period_ns is None:  # no ticks recorded: the newest sample by now
             i = self._now_index(samples) - 1
         else:
-            k = bisect.bisect_right(timeline.ticks_ns, ctx.elapsed_ns() + period // 2) - 1
+            k = self._recorded_tick(ctx, ctx.tick_period_ns)
             if k < 0:
                 return None
+            # What the recorded tick saw: the newest sample that had arrived by then.
             i = bisect.bisect_right(ctx.stamps(samples), timeline.ticks_ns[k]) - 1
         return None if i < 0 else _restamp_sample(samples[i], ctx.stamp_ns(
             samples[i].stamp_ns))
+
+    def _recorded_tick(self, ctx: ReplayContext, period_ns: int) -> int:
+        """The recorded tick whose view the replayed tick gets.
+
+        The replayed robot asks once per tick. It gets the recorded ticks one after the
+        other (never one ahead of its time, with half a period of slack for the two
+        ticks' phases), so a replayed tick that came late or was skipped on a loaded
+        machine delays what the robot sees instead of losing samples: a dwell sees
+        the samples the recorded one saw. Farther than :data:`MAX_BEHIND_TICKS` behind,
+        it jumps to the present. Calls closer together than a quarter period are the
+        same tick.
+        """
+        now = ctx.elapsed_ns()
+        if self._last_call_ns is not None and now - self._last_call_ns < period_ns // 4:
+            return self._tick_cursor
+        self._last_call_ns = now
+        due = bisect.bisect_right(ctx.timeline.ticks_ns, now + period_ns // 2) - 1
+        if due > self._tick_cursor:
+            step = self._tick_cursor + 1
+            self._tick_cursor = step if due - step <= MAX_BEHIND_TICKS else due
+        return self._tick_cursor
 
     def samples(self) -> AsyncIterator[OrientationSample]:
         """The delivered samples recorded after now, at their times."""
