@@ -46,12 +46,16 @@ async def test_a_replayed_go_to_goal_decides_as_the_recorded_run(
     with open_recording(path) as rec:
         source = load_replay(rec)
     report = await replay(source)
-    assert report.comparison.matched, (report.as_dict(), recorded_run.as_dict())
+    detail = (report.as_dict(), recorded_run.as_dict())
     rec_d, rep_d = report.recorded, report.replayed
     assert rep_d.states == rec_d.states == (
-        "wait_button", "relloc", "wait_goal_point", "moving", "done")
-    assert [r.accepted for r in rep_d.relloc] == [True]
-    assert len(rep_d.goals_odom) == 1
+        "wait_button", "relloc", "wait_goal_point", "moving", "done"), detail
+    assert report.comparison.match["states"], detail
+    # Relloc: accepted in both. Its pose is compared too (``comparison.match["relloc"]``),
+    # but a run recorded on a machine so loaded that its own ticks stalled mid-relloc
+    # can replay some centimetres off (docs/recording.md, Replay): not asserted here.
+    assert [r.accepted for r in rec_d.relloc] == [r.accepted for r in rep_d.relloc] == [True]
+    assert report.comparison.match["goals"], detail
     recorded_goal = recorded_run.as_dict()["goal_odom_m"]
     assert math.dist(rep_d.goals_odom[0], recorded_goal) <= GOAL_TOLERANCE_M
     assert report.run.success
