@@ -119,7 +119,8 @@ def replayed_decisions(history: Sequence[Transition], results: Sequence[RellocRe
     goals = tuple(g for t in history if (g := _goal(t.info.get("goal_odom"))) is not None)
     relloc = tuple(RellocDecision(
         r.accepted, r.reason.name.lower(),
-        None if r.pose is None else (r.pose.tx, r.pose.ty, r.pose.yaw)) for r in results)
+        None if r.pose is None else _pose([float(v) for v in r.pose.as_array()]))
+        for r in results)
     return Decisions(states, relloc, goals)
 
 

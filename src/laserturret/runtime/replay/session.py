@@ -105,8 +105,11 @@ def load_replay(recording: Recording) -> ReplayInput:
         data = json.loads(_meta(recording, "config"))
         settings = Settings(**data)
     except (ValueError, TypeError) as err:
-        detail = (err.errors()[0].get("loc", ()) if isinstance(err, ValidationError)
-                  else str(err))
+        if isinstance(err, ValidationError) and err.errors():
+            first = err.errors()[0]
+            detail = f"{'.'.join(str(k) for k in first['loc'])}: {first['msg']}"
+        else:
+            detail = str(err)
         raise RecordingError(f"{path}: metadata 'config' is not a configuration this "
                              f"laserturret runs: {detail}") from err
     demo = _meta(recording, "demo")
