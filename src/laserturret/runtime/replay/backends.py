@@ -134,11 +134,6 @@ class ReplayContext:
         """The replay clock's stamp of a recorded item at ``t_ns`` after the anchor."""
         return (self.clock_ns() if self.start_ns is None else self.start_ns) + t_ns
 
-    @property
-    def finished(self) -> bool:
-        """Whether the whole recording has been played."""
-        return self.start_ns is not None and self.elapsed_ns() > self.timeline.end_ns
-
     async def wait_until(self, t_ns: int, closed: asyncio.Event) -> bool:
         """Sleep until ``t_ns`` after the anchor; False if ``closed`` is set first."""
         delay_s = (t_ns - self.elapsed_ns()) / 1e9
