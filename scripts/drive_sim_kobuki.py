@@ -100,6 +100,8 @@ def main() -> int:
         assert proc.stdin is not None and proc.stdout is not None
         try:
             report = _drive(proc, link)
+        except (RuntimeError, TimeoutError, OSError, serial.SerialException) as err:
+            report = {"error": f"{type(err).__name__}: {err}"}
         finally:
             proc.stdin.close()
             proc.terminate()
