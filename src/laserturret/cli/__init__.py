@@ -26,6 +26,7 @@ EXIT_NO_ANSWER = 3
 
 COMMAND_MODULES: tuple[str, ...] = (
     "run", "turret", "point", "relloc", "sim", "config_cmd", "report", "devices", "calibrate",
+    "experiment",
 )
 
 

@@ -1,0 +1,179 @@
+"""One participant's session: the robot built from the config, started, ticking and
+recorded to one MCAP file while an experiment runs; then shut down safely.
+
+It composes the daemon's pieces (``runtime.compose``, :class:`Robot`,
+:class:`RunRecorder`, :class:`McapRecorder`) the way :class:`~laserturret.runtime.daemon.Daemon`
+does for a demo. When every device role is simulated, the experiment gives a simulated
+world (a scene with a simulated participant and their script); otherwise the
+participant is real and the operator confirms each step on the terminal.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+from collections.abc import Awaitable, Callable, Coroutine, Mapping
+from dataclasses import dataclass, field
+from enum import Enum
+from pathlib import Path
+from typing import Any, TypeVar
+
+from laserturret.config import Settings
+from laserturret.experiments.operator import ExperimentAborted, Operator
+from laserturret.log import get_logger
+from laserturret.record import McapRecorder, SinkStatus
+from laserturret.record.sink import RecordSink
+from laserturret.runtime.compose import build_devices, build_models
+from laserturret.runtime.demos.machine import StateMachine, Transition
+from laserturret.runtime.recording import RunRecorder
+from laserturret.runtime.robot import DemoAborted, Devices, Robot, ShutdownReport
+from laserturret.runtime.world import SimWorld, simulated
+
+S = TypeVar("S", bound=Enum)
+_LOG = get_logger("experiments.session")
+
+
+@dataclass
+class SimulatedWorld:
+    """What a simulated session runs beside the robot: the world (its scene is stepped
+    and recorded as truth), the participant's script, started with the robot, and what
+    the simulated operator waits for before each step (the participant being ready)."""
+
+    world: SimWorld
+    script: Callable[[], Coroutine[Any, Any, None]]
+    ready: Callable[[], Awaitable[None]]
+
+
+@dataclass
+class Session:
+    """A running session, as the experiment sees it."""
+
+    robot: Robot
+    operator: Operator
+    participant: int
+    world: SimWorld | None
+    sink: RecordSink | None
+    _listeners: list[Callable[[Transition], None]] = field(default_factory=list)
+
+    def machine(self, name: str, initial: S, transitions: Mapping[S, set[S]]) -> StateMachine[S]:
+        """The experiment's state machine; its transitions go to ``/state``."""
+        return StateMachine(name, initial, transitions, listeners=self._listeners)
+
+    def record(self, topic: str, message: object) -> None:
+        """Log one message (a trial) to the recording, stamped now."""
+        if self.sink is not None:
+            self.sink.log(topic, message, self.robot.clock_ns())
+
+
+@dataclass
+class SessionResult:
+    """How one participant's session ended."""
+
+    participant: int
+    simulated: bool
+    completed: bool
+    reason: str
+    recording: str | None
+    recording_status: str | None
+    shutdown: ShutdownReport | None
+    figures: dict[str, Any] = field(default_factory=dict)
+
+
+Body = Callable[[Session], Awaitable[dict[str, Any]]]
+"""The experiment for one participant: returns its figures (JSON-safe)."""
+
+
+async def run_session(
+    settings: Settings,
+    *,
+    experiment: str,
+    participant: int,
+    seed: int,
+    record_path: Path | None,
+    make_world: Callable[[Devices], SimulatedWorld],
+    make_operator: Callable[[SimulatedWorld | None], Operator],
+    body: Body,
+    stop: asyncio.Event,
+) -> SessionResult:
+    """Build, start and record the robot, run ``body`` until it ends or ``stop`` is set,
+    then shut down (base stopped, beam off, turret parked, recording closed).
+
+    ``make_world`` is called only when every device role is simulated.
+
+    Raises:
+        DeviceError: a device did not start (nothing is left running).
+    """
+    devices = build_devices(settings)
+    robot = Robot(devices, build_models(settings))
+    sim = make_world(devices) if simulated(devices) else None
+    sink: RecordSink | None = None
+    listeners: list[Callable[[Transition], None]] = []
+    if record_path is not None:
+        meta = {"config": settings.model_dump_json(), "experiment": experiment,
+                "participant": str(participant), "seed": str(seed),
+                "simulated": str(sim is not None).lower()}
+        sink = McapRecorder(record_path, meta)
+        if sink.stats().status is SinkStatus.FAILED:
+            _LOG.error("recording not started", path=str(record_path), error=sink.stats().error)
+        recorder = RunRecorder(sink, robot, world=None if sim is None else sim.world,
+                               user_height_m=settings.body.height_m)
+        robot.observers.append(recorder)
+        robot.feedback.listeners.append(
+            lambda cue: recorder.on_cue(f"cue: {cue.value}", robot.clock_ns()))
+        listeners.append(recorder.on_transition)
+    session = Session(robot, make_operator(sim), participant,
+                      None if sim is None else sim.world, sink, listeners)
+    try:
+        await robot.start()
+    except BaseException:
+        if sink is not None:
+            await asyncio.to_thread(sink.close)
+        raise
+    completed, reason = False, ""
+    figures: dict[str, Any] = {}
+    tasks: list[asyncio.Future[Any]] = []
+    try:
+        if sim is not None:
+            sim.world.scene.start()
+            sim.world.task = asyncio.get_running_loop().create_task(
+                sim.script(), name="sim-participant")
+        ticking = asyncio.ensure_future(robot.run())
+        stopping = asyncio.ensure_future(stop.wait())
+        running = asyncio.ensure_future(body(session))
+        tasks = [ticking, stopping, running]
+        await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
+        if running.done():
+            try:
+                figures = running.result()
+                completed = True
+            except (DemoAborted, ExperimentAborted) as err:
+                reason = str(err)
+                _LOG.error("experiment aborted", reason=reason)
+        elif ticking.done():
+            reason = f"the tick stopped: {ticking.exception()!r}"
+        else:
+            reason = "stopped by signal"
+    finally:
+        for t in tasks:
+            t.cancel()
+            with contextlib.suppress(asyncio.CancelledError, Exception):
+                await t
+        if sim is not None:
+            await sim.world.close()
+        shutdown = await _shutdown(robot, settings.runtime.shutdown_timeout_s)
+        if sink is not None:
+            # Closing joins the writer thread (it flushes the last chunk): off the loop.
+            await asyncio.to_thread(sink.close)
+    status = None if sink is None else sink.stats().status.value
+    return SessionResult(participant, sim is not None, completed, reason,
+                         None if record_path is None else str(record_path), status, shutdown,
+                         figures)
+
+
+async def _shutdown(robot: Robot, timeout_s: float) -> ShutdownReport:
+    try:
+        async with asyncio.timeout(timeout_s):
+            return await robot.close()
+    except TimeoutError:
+        _LOG.error("shutdown timed out")
+        return ShutdownReport(False, False, False)
