@@ -139,7 +139,7 @@ def _plan(settings: Settings, experiment: str, protocol: ProtocolOptions, partic
 
 async def run_experiment(settings: Settings, experiment: str, protocol: ProtocolOptions,
                          options: ExperimentOptions, stop: asyncio.Event,
-                         terminal: TerminalOperator | None = None) -> ExperimentReport:
+                         terminal: Operator | None = None) -> ExperimentReport:
     """Every participant in turn, until all are done or ``stop`` is set.
 
     ``terminal`` is the operator on the robot (default: this process's stdin/stderr);
@@ -152,10 +152,14 @@ async def run_experiment(settings: Settings, experiment: str, protocol: Protocol
         raise ValueError(f"unknown experiment {experiment!r}")
     options.out_dir.mkdir(parents=True, exist_ok=True)
     report: ExperimentReport | None = None
-    operator_on_robot = terminal or TerminalOperator(sys.stdin.fileno(), sys.stderr)
+    on_robot: list[Operator] = [] if terminal is None else [terminal]
 
     def make_operator(sim: SimulatedWorld | None) -> Operator:
-        return operator_on_robot if sim is None else SimulatedOperator(sim.ready)
+        if sim is not None:
+            return SimulatedOperator(sim.ready)
+        if not on_robot:  # only now: a simulated run never touches the terminal
+            on_robot.append(TerminalOperator(sys.stdin.fileno(), sys.stderr))
+        return on_robot[0]
 
     for k in range(1, options.participants + 1):
         participant = draw_participant(k, options.seed)

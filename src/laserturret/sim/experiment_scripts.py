@@ -43,17 +43,21 @@ HEIGHT_RANGE_M = (1.58, 1.95)
 #: Systematic aim error, per axis (left, up), normal with this SD (deg). It is what a
 #: participant cannot see without the dot (together with the body-model mismatch);
 #: calibrated so that the median final distance without feedback is near 0.53 m.
-AIM_BIAS_SD_DEG = 7.0
+AIM_BIAS_SD_DEG = 7.5
+#: Errors beyond this many SDs (as a 2-D norm, 13 % of draws) are drawn again: a person
+#: aiming 15 deg high sees the dot run off at a grazing angle, and the steering model
+#: (a fixed gain) would chase it; the thesis' participants all brought the dot home.
+AIM_BIAS_MAX_SD = 2.0
 #: The aim error moves a little from one trial to the next (SD per axis, deg).
 TRIAL_BIAS_SD_DEG = 1.5
 #: RMS of the held arm's smooth sway (deg), uniform: what is left with feedback;
 #: calibrated so that the median final distance with feedback is near 0.05 m.
-NOISE_RANGE_DEG = (0.4, 0.9)
+NOISE_RANGE_DEG = (0.5, 1.1)
 #: Visual reaction delay (s), uniform.
 REACTION_RANGE_S = (0.25, 0.40)
 #: Steering gain times the loop's delay (rad), uniform: people steer as fast as their
 #: reaction allows without overshooting (above about 1.2 the loop would oscillate).
-LOOP_GAIN_RANGE = (0.5, 0.9)
+LOOP_GAIN_RANGE = (0.3, 0.6)
 #: The rest of the loop's delay beyond the eyes: bracelet, tick, servos (s).
 SYSTEM_DELAY_S = 0.05
 #: How far a participant trails the relloc dot (s), uniform.
@@ -90,7 +94,10 @@ def draw_participant(index: int, seed: int) -> Participant:
     rng = np.random.default_rng([seed, index])
     reaction = _uniform(rng, REACTION_RANGE_S)
     gain = _uniform(rng, LOOP_GAIN_RANGE) / (reaction + SYSTEM_DELAY_S)
-    bias = rng.normal(0.0, math.radians(AIM_BIAS_SD_DEG), 2)
+    sd = math.radians(AIM_BIAS_SD_DEG)
+    bias = rng.normal(0.0, sd, 2)
+    while float(np.hypot(*bias)) > AIM_BIAS_MAX_SD * sd:
+        bias = rng.normal(0.0, sd, 2)
     traits = PersonTraits(
         lag_s=_uniform(rng, LAG_RANGE_S),
         noise_rad=math.radians(_uniform(rng, NOISE_RANGE_DEG)),
