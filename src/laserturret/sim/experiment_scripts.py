@@ -43,7 +43,7 @@ HEIGHT_RANGE_M = (1.58, 1.95)
 #: Systematic aim error, per axis (left, up), normal with this SD (deg). It is what a
 #: participant cannot see without the dot (together with the body-model mismatch);
 #: calibrated so that the median final distance without feedback is near 0.53 m.
-AIM_BIAS_SD_DEG = 7.5
+AIM_BIAS_SD_DEG = 7.9
 #: Errors beyond this many SDs (as a 2-D norm, 13 % of draws) are drawn again: a person
 #: aiming 15 deg high sees the dot run off at a grazing angle, and the steering model
 #: (a fixed gain) would chase it; the thesis' participants all brought the dot home.
@@ -52,7 +52,7 @@ AIM_BIAS_MAX_SD = 2.0
 TRIAL_BIAS_SD_DEG = 1.5
 #: RMS of the held arm's smooth sway (deg), uniform: what is left with feedback;
 #: calibrated so that the median final distance with feedback is near 0.05 m.
-NOISE_RANGE_DEG = (0.5, 1.1)
+NOISE_RANGE_DEG = (0.55, 1.2)
 #: Visual reaction delay (s), uniform.
 REACTION_RANGE_S = (0.25, 0.40)
 #: Steering gain times the loop's delay (rad), uniform: people steer as fast as their
