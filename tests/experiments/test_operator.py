@@ -4,9 +4,11 @@ simulated operator waiting for the participant."""
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import io
 import os
 from collections.abc import Iterator
+from pathlib import Path
 
 import pytest
 
@@ -23,10 +25,8 @@ def pipe() -> Iterator[tuple[int, int]]:
     r, w = os.pipe()
     yield r, w
     for fd in (r, w):
-        try:
+        with contextlib.suppress(OSError):  # a test closed it already
             os.close(fd)
-        except OSError:
-            pass
 
 
 async def test_enter_confirms_and_lines_typed_ahead_are_kept(pipe: tuple[int, int]) -> None:
@@ -90,3 +90,13 @@ async def test_the_simulated_operator_waits_for_the_participant() -> None:
     assert not waiting.done()
     ready.set()
     await asyncio.wait_for(waiting, 10.0)
+
+
+async def test_input_from_a_file_is_read_line_by_line(tmp_path: Path) -> None:
+    steps = tmp_path / "enter.txt"
+    steps.write_bytes(b"\n")
+    with open(steps, "rb") as f:
+        op = TerminalOperator(f.fileno(), io.StringIO())
+        await op.confirm("one")
+        with pytest.raises(ExperimentAborted):
+            await op.confirm("two")

@@ -65,7 +65,10 @@ class TerminalOperator:
     async def _readable(self) -> None:
         loop = asyncio.get_running_loop()
         ready = loop.create_future()
-        loop.add_reader(self._fd, lambda: None if ready.done() else ready.set_result(None))
+        try:
+            loop.add_reader(self._fd, lambda: None if ready.done() else ready.set_result(None))
+        except (OSError, ValueError):
+            return  # a regular file (input redirected from one): reading never waits
         try:
             await ready
         finally:
