@@ -43,7 +43,8 @@ def test_bad_options_are_refused(kwargs: dict[str, float]) -> None:
 
 
 async def test_a_simulated_participant_corrects_with_the_dot(tmp_path: Path) -> None:
-    options = pf.PointingOptions(targets=1, repetitions=1, phase_s=2.0, countdown_s=0.2)
+    # No countdown: the rest after the end beep keeps it apart from the next start beep.
+    options = pf.PointingOptions(targets=1, repetitions=1, phase_s=2.0, countdown_s=0.0)
     report = await run_experiment(FAST_SETTINGS, pf.NAME, options,
                                   ExperimentOptions(1, seed=3, out_dir=tmp_path),
                                   asyncio.Event())

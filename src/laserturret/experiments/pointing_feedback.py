@@ -56,6 +56,9 @@ TARGETS_BASE: tuple[tuple[float, float, float], ...] = (
 REPETITIONS = 3
 PHASE_S = 5.0
 COUNTDOWN_S = 3.0
+#: After the end beep the participant rests the arm at least this long (s) before the
+#: next step, whatever the countdown: the two beeps never run into each other.
+REST_S = 1.0
 #: Experiment name (recording metadata, state machine).
 NAME = "pointing-feedback"
 
@@ -206,6 +209,7 @@ async def run(session: Session, options: PointingOptions) -> dict[str, Any]:
         finals[condition].append(final)
         session.operator.show(f"final distance {condition}: "
                               f"{'none' if final is None else f'{final:.2f} m'}")
+        await asyncio.sleep(REST_S)
     machine.go(State.DONE)
     return {"trials": len(plan), "final_distance_no_feedback_m": finals["no_feedback"],
             "final_distance_feedback_m": finals["feedback"]}
