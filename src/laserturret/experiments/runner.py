@@ -148,8 +148,10 @@ async def run_experiment(settings: Settings, experiment: str, protocol: Protocol
     Raises:
         DeviceError: a device did not start.
     """
-    if experiment not in EXPERIMENTS:
-        raise ValueError(f"unknown experiment {experiment!r}")
+    expected = (pointing_feedback.NAME if isinstance(protocol, pointing_feedback.PointingOptions)
+                else relloc.NAME)
+    if experiment != expected:
+        raise ValueError(f"experiment {experiment!r} with the protocol of {expected!r}")
     options.out_dir.mkdir(parents=True, exist_ok=True)
     report: ExperimentReport | None = None
     on_robot: list[Operator] = [] if terminal is None else [terminal]
