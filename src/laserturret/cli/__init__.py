@@ -44,6 +44,7 @@ DEVICE_START_ERRORS = (DeviceNotFoundError, DeviceInitError, DeviceTimeoutError)
 COMMAND_MODULES: tuple[str, ...] = (
     "run", "turret", "point", "relloc", "sim", "config_cmd", "report", "devices", "calibrate",
     "replay",
+    "experiment",
 )
 
 
