@@ -138,13 +138,21 @@ class PointingModel:
     max_range_m: float = 7.0
     _axis_sensor: tuple[float, float, float] = field(init=False, repr=False, compare=False)
     _yaw_cos_sin: tuple[float, float] = field(init=False, repr=False, compare=False)
+    _arm_to_imu: FloatArray = field(init=False, repr=False, compare=False)
+    _yaw_origin: FloatArray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        # Derived once: the arm axis in the sensor frame and the yaw-origin rotation.
+        # Derived once: the arm axis in the sensor frame and the yaw-origin rotation; for
+        # the inverse (quat_pointing_at, 100 Hz in the bracelet emulator) the constant
+        # part of the arm -> IMU rotation.
         a = quat_rotate(self.mount_quat, self.arm_axis)
         object.__setattr__(self, "_axis_sensor", (float(a[0]), float(a[1]), float(a[2])))
         yaw = self.yaw_origin_rad
         object.__setattr__(self, "_yaw_cos_sin", (math.cos(yaw), math.sin(yaw)))
+        arm_to_imu = (_yaw_pitch_roll(np.asarray(self.arm_axis), 0.0).T
+                      @ quat_to_matrix(quat_conjugate(self.mount_quat)))
+        object.__setattr__(self, "_arm_to_imu", arm_to_imu)
+        object.__setattr__(self, "_yaw_origin", rot_z(yaw))
 
     # --- orientation -> ray ---------------------------------------------------------
 
@@ -227,12 +235,8 @@ class PointingModel:
         b = float(u @ w)
         s = -b + math.sqrt(b * b - (float(w @ w) - length * length))
         arm = (eye + s * u - shoulder) / length
-        arm_world = rot_z(self.yaw_origin_rad) @ arm
-        r_arm = _yaw_pitch_roll(arm_world, roll_rad) @ _yaw_pitch_roll(
-            np.asarray(self.arm_axis), 0.0
-        ).T
-        r_imu = r_arm @ quat_to_matrix(quat_conjugate(self.mount_quat))
-        return quat_from_matrix(r_imu)
+        arm_world = self._yaw_origin @ arm
+        return quat_from_matrix(_yaw_pitch_roll(arm_world, roll_rad) @ self._arm_to_imu)
 
 
 def _yaw_pitch_roll(direction: FloatArray, roll_rad: float) -> FloatArray:
