@@ -1,8 +1,10 @@
 """Running a coroutine on the configured event loop (uvloop or the standard one).
 
-uvloop is the design card's choice and is faster at I/O; its ``loop.time()`` has
-millisecond resolution, which is fine for scheduling a 50 Hz tick (the ticker measures
-nothing with it that needs finer). The standard loop stays available for debugging.
+uvloop is the design card's choice and measured better on the daemon's tick (lower
+lateness and CPU, ``scripts/bench_runtime.py``, ``docs/decisions.md``); the standard
+loop is ``[loop] event_loop = "asyncio"``. Neither loop's clock is used to measure the
+tick (uvloop's ``loop.time()`` has millisecond resolution): the ticker uses
+``time.perf_counter``.
 """
 
 from __future__ import annotations
