@@ -146,17 +146,21 @@ class Person:
 
     def orientation_at(self, t_s: float) -> Quat:
         """The bracelet's orientation (x, y, z, w) at board time ``t_s``."""
-        eye = self.model.body.eye
-        v = self._aim - eye
-        dist = float(np.linalg.norm(v))
-        u = v / dist
-        left = np.array([-u[1], u[0], 0.0])
-        ln = float(np.linalg.norm(left))
-        left = left / ln if ln > 1e-9 else np.array([0.0, 1.0, 0.0])
-        up = np.cross(u, left)
+        # Plain floats: the emulator asks at the fusion rate (100 Hz), numpy on 3-vectors
+        # would cost more than the arithmetic.
+        ex, ey, ez = 0.0, 0.0, self.model.body.eye_height_m
+        vx, vy, vz = (float(self._aim[0]) - ex, float(self._aim[1]) - ey,
+                      float(self._aim[2]) - ez)
+        dist = math.sqrt(vx * vx + vy * vy + vz * vz)
+        ux, uy, uz = vx / dist, vy / dist, vz / dist
+        ln = math.hypot(ux, uy)
+        lx, ly = (-uy / ln, ux / ln) if ln > 1e-9 else (0.0, 1.0)
+        # up = u x left (left is horizontal)
+        upx, upy, upz = -uz * ly, uz * lx, ux * ly - uy * lx
         e_left, e_up = self._errors(t_s)
-        d = u + e_left * left + e_up * up
-        q = self.model.quat_pointing_at(eye + dist * d / float(np.linalg.norm(d)))
+        dx, dy, dz = ux + e_left * lx + e_up * upx, uy + e_left * ly + e_up * upy, uz + e_up * upz
+        k = dist / math.sqrt(dx * dx + dy * dy + dz * dz)
+        q = self.model.quat_pointing_at((ex + k * dx, ey + k * dy, ez + k * dz))
         if q[3] < 0.0:
             q = -q
         return quat_tuple(q)

@@ -143,8 +143,8 @@ class Scene:
         joints = self.joints()
         origin = self.turret.beam(joints).origin
         # The beam stops at the first surface it meets: the floor, or the wall before it.
-        hits = [h for h in (self.turret.hit(joints, FLOOR), self.turret.hit(joints, self.surface))
-                if h is not None]
+        planes = (FLOOR,) if self.surface == FLOOR else (FLOOR, self.surface)
+        hits = [h for h in (self.turret.hit(joints, plane) for plane in planes) if h is not None]
         if not hits:
             return None
         hit = min(hits, key=lambda h: float(np.linalg.norm(h - origin)))

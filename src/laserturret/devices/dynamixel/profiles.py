@@ -21,7 +21,7 @@ Positions are servo ticks: tick 0 is one end of the range, ``center_tick`` its m
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 from laserturret.errors import ConfigError
 
@@ -81,6 +81,12 @@ class ServoProfile:
     registers: tuple[Register, ...]
     gains: tuple[str, ...]
     has_bulk_read: bool
+    _by_name: dict[str, Register] = field(init=False, repr=False, compare=False, hash=False)
+
+    def __post_init__(self) -> None:
+        # The simulator looks registers up on every read and write (tens of thousands a
+        # minute): an index instead of a scan of the table.
+        object.__setattr__(self, "_by_name", {r.name: r for r in self.registers})
 
     @property
     def rad_per_tick(self) -> float:
@@ -94,14 +100,14 @@ class ServoProfile:
 
     def reg(self, name: str) -> Register:
         """The register called ``name``; KeyError names the model if it has none."""
-        for r in self.registers:
-            if r.name == name:
-                return r
-        raise KeyError(f"{self.title} has no register {name!r}")
+        try:
+            return self._by_name[name]
+        except KeyError:
+            raise KeyError(f"{self.title} has no register {name!r}") from None
 
     def has(self, name: str) -> bool:
         """Whether the model has a register called ``name``."""
-        return any(r.name == name for r in self.registers)
+        return name in self._by_name
 
     # Role registers: the same job under different names/addresses per model.
     @property
@@ -347,3 +353,4 @@ def get_profile(key: str) -> ServoProfile:
         return PROFILES[key]
     except KeyError:
         raise ConfigError(f"unknown servo profile {key!r}; known: {', '.join(PROFILES)}") from None
+
