@@ -9,23 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from laserturret.cli import COMMAND_MODULES, main
+from laserturret.cli import COMMAND_MODULES
 
-from ..report.conftest import PUBLISHED_FEEDBACK, render_once, write_trials_recording
+from ..report.conftest import PUBLISHED_FEEDBACK, write_trials_recording
+from .figures import matplotlib_fonts  # noqa: F401 - the autouse fixture, applied here
+from .figures import run_cli as _run
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
-
-@pytest.fixture(scope="module", autouse=True)
-def matplotlib_fonts() -> None:
-    """Open matplotlib's fonts before the leak check's snapshot (see ``render_once``)."""
-    render_once()
-
-
-def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def test_report_is_registered() -> None:

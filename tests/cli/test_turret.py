@@ -14,19 +14,8 @@ from laserturret.cli.turret import MAP_CELLS, _floor_map
 from laserturret.config import load_settings
 from laserturret.runtime.compose import build_turret
 
-from ..report.conftest import render_once
-
-
-@pytest.fixture(scope="module", autouse=True)
-def matplotlib_fonts() -> None:
-    """Open matplotlib's fonts before the leak check's snapshot (see ``render_once``)."""
-    render_once()
-
-
-def _run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
+from .figures import matplotlib_fonts  # noqa: F401 - the autouse fixture, applied here
+from .figures import run_cli as _run
 
 
 def test_turret_is_registered() -> None:
