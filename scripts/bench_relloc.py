@@ -34,7 +34,13 @@ from laserturret.config.relloc import RellocConfig
 from laserturret.geometry.frames import wrap_angle
 from laserturret.geometry.pointing import BodyMeasures, PointingModel
 from laserturret.relloc.baseline import PUBLISHED_THRESHOLD_DEG, solve_published
-from laserturret.relloc.evaluate import evaluate_recording, load_recording, summarize
+from laserturret.relloc.evaluate import (
+    evaluate_recording,
+    load_recording,
+    stream_session,
+    summarize,
+    windows,
+)
 from laserturret.relloc.participant import ParticipantParams, SimulatedRun, simulate_run
 from laserturret.relloc.solver import solve_relloc
 from laserturret.relloc.streaming import StreamingRelloc
@@ -44,14 +50,18 @@ from laserturret.runtime.compose import build_solver_settings
 SETTINGS = build_solver_settings(RellocConfig())
 
 #: The round-1 conditions (white noise 2 or 4 deg, a 1 deg bias drifting over ~6 s, no
-#: vertical offset), kept so results compare across rounds, then the person the real
-#: recording shows (the participant's defaults: no lag, a 6 deg vertical offset, a
-#: slow 1 deg error), standing still and trailing by 0.25 s.
+#: vertical offset, rays meeting at the model's eyes), kept so results compare across
+#: rounds, then the person the real recording shows (the participant's defaults: no
+#: lag, a 6 deg vertical offset, a slow 1 deg error, rays meeting 0.1 m (SD per axis)
+#: off the eyes), standing still and trailing by 0.25 s.
 CONDITIONS: tuple[tuple[str, ParticipantParams], ...] = (
-    ("lag 0, noise 2", ParticipantParams(lag_s=0.0, noise_deg=2.0, bias_period_s=6.0)),
-    ("lag 0.25, noise 2", ParticipantParams(lag_s=0.25, noise_deg=2.0, bias_period_s=6.0)),
+    ("lag 0, noise 2",
+     ParticipantParams(lag_s=0.0, noise_deg=2.0, bias_period_s=6.0, origin_sd_m=0.0)),
+    ("lag 0.25, noise 2",
+     ParticipantParams(lag_s=0.25, noise_deg=2.0, bias_period_s=6.0, origin_sd_m=0.0)),
     ("lag 0.25, noise 4, 5 % glances",
-     ParticipantParams(lag_s=0.25, noise_deg=4.0, bias_period_s=6.0, glance_fraction=0.05)),
+     ParticipantParams(lag_s=0.25, noise_deg=4.0, bias_period_s=6.0, glance_fraction=0.05,
+                       origin_sd_m=0.0)),
     ("like the real recording", ParticipantParams(pitch_offset_deg=6.0)),
     ("like the real recording, lag 0.25", ParticipantParams(lag_s=0.25, pitch_offset_deg=6.0)),
 )
@@ -99,6 +109,7 @@ def simulated(name: str, params: ParticipantParams, runs: int, seed: int,
         k: ([], [], [], []) for k in ("ours", "baseline", "ours_free_z")
     }
     lags: list[float] = []
+    within: list[bool] = []
     for i in range(runs):
         run = simulate_run(seed + i, params=params)
         truth = run.true_pose
@@ -115,6 +126,8 @@ def simulated(name: str, params: ParticipantParams, runs: int, seed: int,
             rows[key][3].append(r.accepted)
             if key == "ours":
                 lags.append(r.lag_s)
+                within += [abs(r.pose.tx - truth.tx) < r.sigma_tx_m,
+                           abs(r.pose.ty - truth.ty) < r.sigma_ty_m]
         gc.collect()
         x, resid, ms = baseline(run)
         rows["baseline"][0].append(math.hypot(x[0] - truth.tx, x[1] - truth.ty))
@@ -125,29 +138,49 @@ def simulated(name: str, params: ParticipantParams, runs: int, seed: int,
         "condition": name, "lag_s": params.lag_s, "noise_deg": params.noise_deg,
         "bias_deg": params.bias_deg, "bias_period_s": params.bias_period_s,
         "pitch_offset_deg": params.pitch_offset_deg, "glances": params.glance_fraction,
+        "origin_sd_m": params.origin_sd_m,
     }
     for key, vals in rows.items():
         entry[key] = summary(*vals)
     lag_err = np.abs(np.asarray(lags) - params.lag_s)
     entry["ours"]["lag_median_s"] = round(float(np.median(lags)), 4)  # type: ignore[index]
     entry["ours"]["lag_p90_abs_error_s"] = round(float(np.percentile(lag_err, 90)), 4)  # type: ignore[index]
+    entry["ours"]["sigma_coverage"] = round(float(np.mean(within)), 3)  # type: ignore[index]
     return entry
 
 
 def real(path: Path) -> list[dict[str, object]]:
-    """The real recording through ``relloc evaluate``'s chain, per ray model."""
+    """The real recording through ``relloc evaluate``'s chain, per ray model: 5 s
+    windows, growing windows (from the session's start to the same ends), and
+    streaming relloc (growing, as deployed) scored at the same ends."""
     rec = load_recording(path)
     out: list[dict[str, object]] = []
     for name, model in MYO_MODELS.items():
-        s = summarize(evaluate_recording(rec, model, SETTINGS))
-        out.append({"condition": f"real recording, {name} rays", "recording": path.name,
-                    "windows": s["windows"], "accepted": s["accepted"], "ours": s["ours"],
-                    "baseline": s["baseline"]})
+        for label, growing in (("5 s windows", False), ("growing windows", True)):
+            results = evaluate_recording(rec, model, SETTINGS, growing=growing)
+            s = summarize(results)
+            out.append({"condition": f"real recording, {name} rays, {label}",
+                        "recording": path.name, "windows": s["windows"],
+                        "accepted": s["accepted"], "ours": s["ours"], "baseline": s["baseline"],
+                        "ours_sigma_coverage": s["sigma_coverage"]})
+        marks = [w for w in windows(rec, 5.0, 2.5)]
+        streams = [stream_session(rec, model, SETTINGS, k, checkpoints=marks)
+                   for k in range(len(rec.sessions))]
+        errors = [v for st in streams for v in st.checkpoint_errors_m if math.isfinite(v)]
+        upd = [m for st in streams for m in st.update_ms]
+        out.append({"condition": f"real recording, {name} rays, streaming (growing)",
+                    "recording": path.name, "windows": len(marks),
+                    "usable": sum(u for st in streams for u in st.checkpoint_usable),
+                    "streaming": {"pos_median_m": round(float(np.median(errors)), 4),
+                                  "pos_p90_m": round(float(np.percentile(errors, 90)), 4),
+                                  "update_p90_ms": round(float(np.percentile(upd, 90)), 3)},
+                    "first_usable_s": [st.first_usable_s for st in streams]})
     return out
 
 
 def streaming_update_ms(seed: int) -> list[float]:
-    """Warm update times of streaming relloc over simulated 50 Hz runs (5 s window)."""
+    """Warm update times of streaming relloc over simulated 50 Hz runs (5 s, 250 pairs;
+    the default growing window thins to at most 200)."""
     ms: list[float] = []
     for i in range(STREAMING_RUNS):
         pr = simulate_run(seed + i, params=ParticipantParams(pitch_offset_deg=6.0)).pairs
@@ -155,7 +188,7 @@ def streaming_update_ms(seed: int) -> list[float]:
         gc.collect()
         for k in range(len(pr)):
             est = stream.push(float(pr.t_s[k]), pr.origins[k], pr.directions[k], pr.dots[k])
-            if est is not None and not est.cold:
+            if est is not None and est.fitted and not est.cold:
                 ms.append(est.update_ms)
     return ms
 

@@ -92,6 +92,16 @@ def test_residual_too_high_exits_3(tmp_path: Path, capsys: pytest.CaptureFixture
     code, res, err = solve_json(capsys, str(out))
     assert code == 3 and res["reason"] == "residual_too_high"
     assert "residual above the threshold" in err
+    assert res["detail"] in err and "(threshold 10.0 deg)" in res["detail"]
+
+
+def test_an_implausible_pose_is_refused_with_its_numbers(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out, _ = simulate(tmp_path, capsys, "--lag", "2.5")
+    code, res, err = solve_json(capsys, str(out))
+    assert code == 3 and not res["accepted"]
+    assert res["detail"] and res["detail"] in err and "Traceback" not in err
 
 
 def test_missing_column_exits_2_naming_it(

@@ -61,15 +61,21 @@ def myo_config(tmp_path: Path) -> Path:
     return cfg
 
 
+@pytest.fixture
+def rec(tmp_path: Path) -> Path:
+    """The synthetic recording of :func:`make_recording`, unchanged."""
+    path = tmp_path / "rec.npz"
+    make_recording(path)
+    return path
+
+
 def evaluate(config: Path, *args: str) -> int:
     return main(["--config", str(config), "relloc", "evaluate", *args])
 
 
 def test_a_synthetic_recording_is_recovered_by_both_methods(
-    tmp_path: Path, myo_config: Path, capsys: pytest.CaptureFixture[str]
+    rec: Path, myo_config: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    rec = tmp_path / "rec.npz"
-    make_recording(rec)
     assert evaluate(myo_config, str(rec), "--json") == 0
     out = json.loads(capsys.readouterr().out)
     # 12 s sessions: 5 s windows every 2.5 s, 3 per session (the last must end in it).
@@ -86,10 +92,8 @@ def test_a_synthetic_recording_is_recovered_by_both_methods(
 
 
 def test_window_and_stride_flags_and_the_text_report(
-    tmp_path: Path, myo_config: Path, capsys: pytest.CaptureFixture[str]
+    rec: Path, myo_config: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    rec = tmp_path / "rec.npz"
-    make_recording(rec)
     assert evaluate(myo_config, str(rec), "--window-s", "0", "--json") == 0
     assert json.loads(capsys.readouterr().out)["windows"] == 2  # whole sessions
     assert evaluate(myo_config, str(rec), "--window-s", "4", "--stride-s", "4") == 0
@@ -133,16 +137,15 @@ def test_a_missing_array_an_unreadable_file_and_bad_flags_exit_2(
     assert "junk.npz" in capsys.readouterr().err
     assert evaluate(myo_config, str(tmp_path / "absent.npz")) == 2
     assert "cannot read" in capsys.readouterr().err
-    for flag, value in (("--window-s", "-1"), ("--stride-s", "0"), ("--window-s", "nan")):
+    for flag, value in (("--window-s", "-1"), ("--stride-s", "0"), ("--window-s", "nan"),
+                        ("--stream-window-s", "-2")):
         assert evaluate(myo_config, str(rec), flag, value) == 2
         assert flag in capsys.readouterr().err
 
 
 def test_streaming_reports_each_session(
-    tmp_path: Path, myo_config: Path, capsys: pytest.CaptureFixture[str]
+    rec: Path, myo_config: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    rec = tmp_path / "rec.npz"
-    make_recording(rec)
     assert evaluate(myo_config, str(rec), "--json", "--streaming") == 0
     out = json.loads(capsys.readouterr().out)["streaming"]
     assert [s["session"] for s in out["sessions"]] == [0, 1]
@@ -150,5 +153,31 @@ def test_streaming_reports_each_session(
         assert s["end_usable"] is True and s["end_error_m"] < 0.01
         assert 3.0 <= s["first_usable_s"] < 12.0 and s["first_usable_error_m"] < 0.01
     assert out["update_median_ms"] > 0.0
+    # Scored at each of the 6 windows' ends; the first ends 5 s in, after 3 s usable.
+    assert out["usable_windows"] == 6 and out["pos_p90_m"] < 0.01
     assert evaluate(myo_config, str(rec), "--streaming") == 0
-    assert "streaming session 1: first usable estimate after" in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert "streaming session 1: first usable estimate after" in text
+    assert "streaming at the windows' ends: position error median" in text
+    assert "usable at 6 of 6" in text
+
+
+def test_growing_windows_start_at_their_session_start(
+    rec: Path, myo_config: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert evaluate(myo_config, str(rec), "--json") == 0
+    sliding = json.loads(capsys.readouterr().out)["per_window"]
+    assert evaluate(myo_config, str(rec), "--json", "--growing") == 0
+    out = json.loads(capsys.readouterr().out)
+    growing = out["per_window"]
+    assert len(growing) == len(sliding) == 6
+    for session in (0, 1):
+        mine = [w for w in growing if w["session"] == session]
+        theirs = [w for w in sliding if w["session"] == session]
+        assert len({w["start_s"] for w in mine}) == 1  # all from the session's start
+        assert mine[0]["start_s"] == theirs[0]["start_s"]
+        assert [w["n_pairs"] for w in mine] == sorted(w["n_pairs"] for w in mine)
+        assert mine[-1]["n_pairs"] >= 2 * theirs[-1]["n_pairs"]  # 10 s against 5 s
+    assert out["ours"]["pos_p90_m"] < 0.01
+    # Exact rays: the sigmas hold the body model's 0.1 m, every error is inside.
+    assert out["sigma_coverage"] == 1.0

@@ -37,6 +37,14 @@ def test_default_is_250_points_over_5_s() -> None:
     assert np.all(traj.points_base[:, 2] == 0.0)
 
 
+def test_relloc_draws_the_shape_loops_times() -> None:
+    one = build_infinity(TrajectoryConfig())
+    three = build_infinity(TrajectoryConfig(loops=3))
+    assert len(three) == 750 and three.duration_s == pytest.approx(15.0)
+    for k in range(3):
+        np.testing.assert_array_equal(three.points_base[250 * k:250 * (k + 1)], one.points_base)
+
+
 def test_infinity_matches_listing_b6() -> None:
     """One loop from t = -90 deg in equal steps, size 1 m = the listing's 100 cm."""
     traj = infinity((1.5, 0.0), 1.0, 5.0, 50.0)

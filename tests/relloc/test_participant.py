@@ -38,7 +38,7 @@ def angle_to(
 
 
 def test_noise_free_rays_pass_through_the_lagged_dot() -> None:
-    p = person(ParticipantParams(lag_s=0.3, noise_deg=0.0, bias_deg=0.0))
+    p = person(ParticipantParams(lag_s=0.3, noise_deg=0.0, bias_deg=0.0, origin_sd_m=0.0))
     for t in (0.5, 1.7, 3.2, 4.9):
         q = p.orientation_at(t)
         assert isinstance(q, tuple) and len(q) == 4
@@ -48,12 +48,12 @@ def test_noise_free_rays_pass_through_the_lagged_dot() -> None:
 
 
 def test_a_leading_participant_points_ahead() -> None:
-    p = person(ParticipantParams(lag_s=-0.2, noise_deg=0.0, bias_deg=0.0))
+    p = person(ParticipantParams(lag_s=-0.2, noise_deg=0.0, bias_deg=0.0, origin_sd_m=0.0))
     assert angle_to(p, p.orientation_at(2.0), POSE.apply(p.dot_at(2.2))) < 1e-6
 
 
 def test_the_imu_heading_is_arbitrary_but_decoded() -> None:
-    quiet = ParticipantParams(lag_s=0.0, noise_deg=0.0, bias_deg=0.0)
+    quiet = ParticipantParams(lag_s=0.0, noise_deg=0.0, bias_deg=0.0, origin_sd_m=0.0)
     a, b = person(quiet, imu_yaw_rad=0.0), person(quiet, imu_yaw_rad=2.0)
     qa, qb = a.orientation_at(1.0), b.orientation_at(1.0)
     assert not np.allclose(qa, qb)
@@ -74,7 +74,7 @@ def test_deterministic_in_seed_and_time() -> None:
 
 def test_noise_has_the_requested_rms_and_the_bias_drifts_slowly() -> None:
     ts = np.arange(0.0, 20.0, 0.02)
-    white = person(ParticipantParams(noise_deg=3.0, bias_deg=0.0))
+    white = person(ParticipantParams(noise_deg=3.0, bias_deg=0.0, origin_sd_m=0.0))
     e = np.degrees([white.error_rad(t) for t in ts])
     assert math.sqrt(float((e**2).sum(axis=1).mean())) == pytest.approx(3.0, rel=0.1)
     drift = person(ParticipantParams(noise_deg=0.0, bias_deg=2.0, bias_period_s=6.0))
@@ -84,7 +84,7 @@ def test_noise_has_the_requested_rms_and_the_bias_drifts_slowly() -> None:
 
 
 def test_glances_take_their_fraction_and_point_away() -> None:
-    p = person(ParticipantParams(noise_deg=0.0, bias_deg=0.0, glance_fraction=0.1))
+    p = person(ParticipantParams(noise_deg=0.0, bias_deg=0.0, origin_sd_m=0.0, glance_fraction=0.1))
     ts = np.arange(0.0, 200.0, 0.1)
     glancing = np.array([p.is_glancing(t) for t in ts])
     assert 0.06 < glancing.mean() < 0.14
@@ -93,7 +93,8 @@ def test_glances_take_their_fraction_and_point_away() -> None:
 
 
 def test_simulated_run_pairs_and_truth() -> None:
-    run = simulate_run(7, params=ParticipantParams(lag_s=0.0, noise_deg=0.0, bias_deg=0.0))
+    run = simulate_run(7, params=ParticipantParams(lag_s=0.0, noise_deg=0.0, bias_deg=0.0,
+                                                   origin_sd_m=0.0))
     pairs = run.pairs
     assert len(pairs) >= 245 and pairs.n_invalid == 0
     target = run.true_pose.apply(pairs.dots)

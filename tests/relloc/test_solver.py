@@ -97,7 +97,7 @@ def test_exact_recovery_any_pose_any_yaw(distance: float, bearing: float, headin
 @pytest.mark.parametrize("yaw_deg", range(-180, 180, 45))
 def test_exact_recovery_through_the_participant_chain(yaw_deg: int) -> None:
     truth = pose_from_stand(3.0, math.radians(yaw_deg + 20), math.radians(yaw_deg))
-    quiet = ParticipantParams(lag_s=0.0, noise_deg=0.0, bias_deg=0.0)
+    quiet = ParticipantParams(lag_s=0.0, noise_deg=0.0, bias_deg=0.0, origin_sd_m=0.0)
     run = simulate_run(yaw_deg + 180, params=quiet, pose=truth)
     r = solve_run(run)
     assert r.accepted
@@ -139,7 +139,7 @@ def test_lag_recovered_from_noisy_participant(lag_s: float) -> None:
 
 
 def test_pairing_at_the_known_lag_leaves_no_lag_to_find() -> None:
-    params = ParticipantParams(lag_s=0.25, noise_deg=0.0, bias_deg=0.0)
+    params = ParticipantParams(lag_s=0.25, noise_deg=0.0, bias_deg=0.0, origin_sd_m=0.0)
     run = simulate_run(11, params=params, pair_lag_s=0.25)
     r = solve_run(run)
     assert abs(r.lag_s) < 1e-3 and pos_error(r, run.true_pose) < 1e-3
@@ -203,6 +203,7 @@ def test_robust_loss_resists_glances() -> None:
 
 def test_quality_fields_are_consistent() -> None:
     run = simulate_run(3, params=ParticipantParams(lag_s=0.0, noise_deg=2.0, bias_deg=0.0,
+                                                   origin_sd_m=0.0,
                                                    glance_fraction=0.1))
     r = solve_run(run)
     assert r.accepted
@@ -384,8 +385,9 @@ def test_a_pitch_offset_is_recovered_with_tz_held_and_pinned_at_its_bound_reject
 
 def test_sigmas_cover_about_two_thirds_of_simulated_errors() -> None:
     """Errors within one sigma (tx and ty) over simulated runs: about 68 % if honest.
-    Measured over 60 runs: 51-59 % (docs/relloc.md); the old independent-error sigmas
-    covered far less."""
+    The default participant's rays meet 0.1 m (SD) off its eyes, which the sigmas'
+    body term covers; measured over 40 runs: 62 % (docs/relloc.md); the old
+    independent-error sigmas covered far less."""
     z = []
     for seed in range(24):
         run = simulate_run(seed, params=ParticipantParams(lag_s=0.0))
@@ -395,6 +397,22 @@ def test_sigmas_cover_about_two_thirds_of_simulated_errors() -> None:
               abs(r.pose.ty - run.true_pose.ty) / r.sigma_ty_m]
     within = float(np.mean(np.asarray(z) < 1.0))
     assert 0.4 <= within <= 0.9
+
+
+def test_no_number_of_pairs_shrinks_the_position_sigma_below_the_body_model() -> None:
+    # One loop drawn over 200 s (10000 pairs), a slow 1 deg error: the fit's own sigma
+    # shrinks with the pairs, where the person's rays really meet does not.
+    params = ParticipantParams(lag_s=0.0, noise_deg=0.5, bias_deg=1.0, origin_sd_m=0.0)
+    run = simulate_run(4, params=params, dot_path=default_dot_path(duration_s=200.0))
+    assert len(run.pairs) > 9000
+    for body in (0.1, 0.0):
+        r = solve_run(run, fix_z_m=0.0, settings=replace(SETTINGS, body_sigma_m=body),
+                      estimate_lag=False)
+        assert r.accepted
+        if body:
+            assert 0.1 <= min(r.sigma_tx_m, r.sigma_ty_m) < 0.11
+        else:
+            assert max(r.sigma_tx_m, r.sigma_ty_m) < 0.03
 
 
 def test_refine_from_a_nearby_pose_converges_and_needs_a_pose() -> None:

@@ -44,11 +44,40 @@ def test_the_estimate_converges_and_becomes_usable(seed: int) -> None:
 
 
 def test_warm_updates_are_a_couple_of_iterations() -> None:
-    ests = stream(1, ParticipantParams(lag_s=0.0))
+    ests = stream(1, ParticipantParams(lag_s=0.0), window_s=2.0)
     warm = [e for e in ests if not e.cold]
     assert len(warm) >= len(ests) - 3  # a batch solve again only after a run of failures
     assert all(e.result.iterations <= 1 for e in warm)
-    assert max(e.result.n_pairs for e in ests) <= 251  # the 5 s window slides
+    assert max(e.result.n_pairs for e in ests) == 101  # the 2 s window slides (50 Hz)
+
+
+def test_a_growing_window_keeps_the_whole_session_thinned_evenly() -> None:
+    # 12 s of pairs at 50 Hz (600) into a window of at most 120: every second, then
+    # every fourth, then every eighth pair is kept.
+    run = simulate_run(2, params=ParticipantParams(lag_s=0.0),
+                       dot_path=default_dot_path(duration_s=12.0))
+    p = run.pairs
+    sr = StreamingRelloc(SETTINGS, max_pairs=120)
+    fitted = []
+    prev: StreamingEstimate | None = None
+    for i in range(len(p)):
+        est = sr.push(float(p.t_s[i]), p.origins[i], p.directions[i], p.dots[i])
+        assert len(sr) <= 120
+        if est is None:
+            continue
+        if est.fitted:
+            fitted.append(i)
+        else:  # thinned away: the previous estimate, unchanged
+            assert prev is not None and est.pose == prev.pose and est.result is prev.result
+        prev = est
+    assert len(p) >= 590 and est is not None
+    # The stored pairs span the whole session, evenly: the first pair is never dropped
+    # and the kept pushes are spaced 8 apart at the end.
+    assert est.result.n_pairs == len(sr) and 60 <= len(sr) <= 120
+    assert np.diff(fitted[-10:]).tolist() == [8] * 9
+    assert est.usable and est.pose is not None
+    truth = run.true_pose
+    assert math.hypot(est.pose.tx - truth.tx, est.pose.ty - truth.ty) < 0.3
 
 
 @pytest.mark.parametrize(("seed", "lag_s"), [(0, 2.5), (1, 2.5), (2, 3.0)])
@@ -61,16 +90,21 @@ def test_never_usable_where_the_batch_rules_reject(seed: int, lag_s: float) -> N
     assert not any(e.usable for e in ests)
 
 
-def test_usable_implies_accepted_by_the_batch_checks_on_the_same_window() -> None:
+@pytest.mark.parametrize("window_s", [5.0, None])
+def test_usable_implies_accepted_by_the_batch_checks_on_the_same_window(
+    window_s: float | None,
+) -> None:
     run = simulate_run(5, params=ParticipantParams(lag_s=0.0, noise_deg=3.0))
     p = run.pairs
-    sr = StreamingRelloc(SETTINGS)
+    sr = StreamingRelloc(SETTINGS, window_s=window_s)
     checked = 0
     for i in range(len(p)):
         est = sr.push(float(p.t_s[i]), p.origins[i], p.directions[i], p.dots[i])
-        if est is None or not est.usable or i % 10:
+        if est is None or not est.usable or i % 5:
             continue
-        lo = int(np.searchsorted(p.t_s, p.t_s[i] - 5.0))
+        # Sliding: the last 5 s; growing: everything so far (the estimator's thinned
+        # window is a subset of it).
+        lo = 0 if window_s is None else int(np.searchsorted(p.t_s, p.t_s[i] - 5.0))
         # The same pose, re-checked from scratch on the same window: still accepted.
         again = refine_relloc(p.origins[lo:i + 1], p.directions[lo:i + 1], p.dots[lo:i + 1],
                               p.t_s[lo:i + 1], est.result, settings=SETTINGS, fix_z_m=0.0,
@@ -92,6 +126,8 @@ def test_refused_pairs_and_reset() -> None:
     assert len(sr) == 0
     with pytest.raises(ValueError, match="window_s"):
         StreamingRelloc(SETTINGS, window_s=0.0)
+    with pytest.raises(ValueError, match="max_pairs"):
+        StreamingRelloc(SETTINGS, max_pairs=SETTINGS.min_pairs)
     with pytest.raises(ValueError, match="capacity"):
         StreamingRelloc(replace(SETTINGS, min_pairs=100), capacity=50)
 

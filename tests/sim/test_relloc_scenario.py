@@ -28,8 +28,8 @@ def test_user_in_base_is_the_inverse_pose() -> None:
 def test_following_starts_at_board_time() -> None:
     s = Settings()
     model = build_pointing(s.body, s.pointing)
-    sc = RellocScenario.make(model, ParticipantParams(lag_s=0.0, noise_deg=0.0, bias_deg=0.0),
-                             seed=1, center_xy=(1.5, 0.0))
+    quiet = ParticipantParams(lag_s=0.0, noise_deg=0.0, bias_deg=0.0, origin_sd_m=0.0)
+    sc = RellocScenario.make(model, quiet, seed=1, center_xy=(1.5, 0.0))
     sc.board.t_s = 12.0
     path = infinity()
     sc.start_following(path)

@@ -146,6 +146,8 @@ def result_json(result: RellocResult) -> dict[str, Any]:
         },
         "span_deg": num(result.span_deg),
         "solve_ms": num(result.solve_ms),
+        "pitch_offset_deg": num(math.degrees(result.pitch_offset_rad)),
+        "detail": result.detail,
     }
 
 
@@ -174,9 +176,7 @@ def _solve(args: argparse.Namespace) -> int:
             print("accepted")
         return EXIT_OK
     detail = (f"{result.n_pairs} usable pairs ({result.n_rejected} rows skipped), "
-              f"need {cfg.min_pairs}") if result.pose is None else (
-              f"residual {result.residual_deg:.2f} deg (threshold {cfg.threshold_deg} deg), "
-              f"span {result.span_deg:.1f} deg (minimum {cfg.min_span_deg} deg)")
+              f"need {cfg.min_pairs}") if result.pose is None else result.detail
     print(f"laserturret: relloc solve: rejected: {result.reason.value}: {detail}",
           file=sys.stderr)
     return EXIT_NO_ANSWER

@@ -44,8 +44,15 @@ def register_evaluate(cmds: argparse._SubParsersAction[argparse.ArgumentParser])
                     help="window length in seconds; 0: whole sessions (default 5)")
     ev.add_argument("--stride-s", type=float, default=2.5, metavar="S",
                     help="a window starts every S seconds (default 2.5)")
+    ev.add_argument("--growing", action="store_true",
+                    help="every window starts at its session's start (everything pointed at "
+                    "so far); the window ends stay those of --window-s and --stride-s")
     ev.add_argument("--streaming", action="store_true",
-                    help="also run streaming relloc over each session (window: --window-s)")
+                    help="also run streaming relloc over each session and score its estimate "
+                    "at every window's end")
+    ev.add_argument("--stream-window-s", type=float, default=0.0, metavar="S",
+                    help="streaming window in seconds; 0: everything since the session "
+                    "started (default)")
     ev.set_defaults(func=_evaluate)
 
 
@@ -74,22 +81,26 @@ def _evaluate(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.stride_s) and args.stride_s > 0.0):
         print(f"{_PREFIX} --stride-s must be a finite number > 0", file=sys.stderr)
         return EXIT_USAGE
+    if not (math.isfinite(args.stream_window_s) and args.stream_window_s >= 0.0):
+        print(f"{_PREFIX} --stream-window-s must be a finite number >= 0", file=sys.stderr)
+        return EXIT_USAGE
     settings = load_settings(args.config)
     try:
         rec = load_recording(args.recording)
     except RecordingError as err:
         print(f"{_PREFIX} {err}", file=sys.stderr)
         return EXIT_USAGE
+    model = build_pointing(settings.body, settings.pointing)
+    solver = build_solver_settings(settings.relloc)
     results = evaluate_recording(
-        rec, build_pointing(settings.body, settings.pointing),
-        build_solver_settings(settings.relloc), window_s=window_s or None,
-        stride_s=args.stride_s, max_gap_s=settings.relloc.max_gap_s,
+        rec, model, solver, window_s=window_s or None, stride_s=args.stride_s,
+        max_gap_s=settings.relloc.max_gap_s, growing=args.growing,
     )
     summary = summarize(results)
     streams = [] if not args.streaming else [
-        stream_session(rec, build_pointing(settings.body, settings.pointing),
-                       build_solver_settings(settings.relloc), k, window_s=window_s or 5.0,
-                       max_gap_s=settings.relloc.max_gap_s)
+        stream_session(rec, model, solver, k, window_s=args.stream_window_s or None,
+                       max_gap_s=settings.relloc.max_gap_s,
+                       checkpoints=[r.window for r in results])
         for k in range(len(rec.sessions))
     ]
     if args.json:
@@ -121,6 +132,9 @@ def _evaluate(args: argparse.Namespace) -> int:
             print(f"streaming session {st['session']}: first usable estimate {first}; "
                   f"at the end error {_fmt(st['end_error_m'])} m "
                   f"({'usable' if st['end_usable'] else 'not usable'})")
+        print(f"streaming at the windows' ends: position error median "
+              f"{_fmt(out['pos_median_m'])} m, p90 {_fmt(out['pos_p90_m'])} m; usable at "
+              f"{out['usable_windows']} of {summary['windows']}")
         print(f"streaming update median {_fmt(out['update_median_ms'])} ms, "
               f"p90 {_fmt(out['update_p90_ms'])} ms")
     return EXIT_OK
@@ -131,6 +145,7 @@ def _streaming_json(streams: list[StreamingSessionResult]) -> dict[str, Any]:
         return round(v, 4) if math.isfinite(v) else None
 
     ms = [m for st in streams for m in st.update_ms]
+    errors = [v for st in streams for v in st.checkpoint_errors_m if math.isfinite(v)]
     return {
         "sessions": [{"session": st.session,
                       "first_usable_s": None if st.first_usable_s is None
@@ -138,6 +153,9 @@ def _streaming_json(streams: list[StreamingSessionResult]) -> dict[str, Any]:
                       "first_usable_error_m": num(st.first_usable_error_m),
                       "end_error_m": num(st.end_error_m), "end_usable": st.end_usable}
                      for st in streams],
+        "pos_median_m": round(float(np.median(errors)), 4) if errors else None,
+        "pos_p90_m": round(float(np.percentile(errors, 90)), 4) if errors else None,
+        "usable_windows": sum(u for st in streams for u in st.checkpoint_usable),
         "update_median_ms": round(float(np.median(ms)), 3) if ms else None,
         "update_p90_ms": round(float(np.percentile(ms, 90)), 3) if ms else None,
     }

@@ -113,6 +113,10 @@ class TrajectoryConfig(Section):
     )
     duration_s: float = Field(5.0, gt=0.0)
     rate_hz: float = Field(50.0, gt=0.0, le=1000.0)
+    loops: int = Field(
+        1, ge=1, le=20,
+        description="times relloc draws the shape: more pairs, a better estimate on real people",
+    )
 
 
 class DwellConfig(Section):

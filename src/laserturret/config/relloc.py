@@ -48,6 +48,11 @@ class RellocConfig(Section):
     max_sigma_m: float = Field(
         0.5, gt=0.0, description="reject an estimate whose position sigma is larger"
     )
+    body_sigma_m: float = Field(
+        0.1, ge=0.0, le=1.0,
+        description="where a person's rays meet, per axis, relative to the vertical through "
+        "the eyes (body model error no number of pairs reduces), metres",
+    )
     buffer_capacity: int = Field(1024, ge=16, le=1_000_000, description="ring size per stream")
     max_gap_s: float = Field(0.1, gt=0.0, description="no pair across a longer gap in dots")
 

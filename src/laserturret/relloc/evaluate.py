@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import zipfile
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,7 +30,7 @@ from laserturret.geometry.pointing import PointingModel
 from laserturret.relloc.baseline import BaselineResult, solve_published
 from laserturret.relloc.pairing import NS_PER_S, PairingBuffer, PairSet
 from laserturret.relloc.solver import RellocResult, SolverSettings, solve_relloc
-from laserturret.relloc.streaming import StreamingRelloc
+from laserturret.relloc.streaming import StreamingEstimate, StreamingRelloc
 
 FloatArray = NDArray[np.float64]
 
@@ -141,9 +141,14 @@ class Window:
     index: NDArray[np.intp]
 
 
-def windows(rec: Recording, window_s: float | None, stride_s: float) -> list[Window]:
+def windows(
+    rec: Recording, window_s: float | None, stride_s: float, *, growing: bool = False
+) -> list[Window]:
     """Windows of ``window_s`` starting every ``stride_s`` inside each session, each
-    ending by the session's end (``None``: one window per whole session)."""
+    ending by the session's end (``None``: one window per whole session).
+
+    ``growing``: the same window ends, but every window starts at its session's start
+    (everything the person pointed at so far)."""
     out = []
     for k, (a, e) in enumerate(rec.sessions):
         t = rec.t_s[a:e]
@@ -152,8 +157,9 @@ def windows(rec: Recording, window_s: float | None, stride_s: float) -> list[Win
             continue
         start = float(t[0])
         while start + window_s <= float(t[-1]) + 1e-9:
-            idx = a + np.flatnonzero((t >= start) & (t < start + window_s))
-            out.append(Window(k, start, start + window_s, idx))
+            first = float(t[0]) if growing else start
+            idx = a + np.flatnonzero((t >= first) & (t < start + window_s))
+            out.append(Window(k, first, start + window_s, idx))
             start += stride_s
     return out
 
@@ -179,9 +185,22 @@ def person_error_m(pose: Pose4, head_xy: FloatArray) -> float:
     return math.hypot(person.tx - float(head_xy[0]), person.ty - float(head_xy[1]))
 
 
+def person_error_human_m(pose: Pose4, head_xy: FloatArray) -> tuple[float, float]:
+    """Where ``pose`` puts the person minus the head marker, along the axes of
+    ``human_footprint`` as ``pose`` orients them (m): to first order the error of the
+    turret position ``(tx, ty)`` with the estimate's yaw, what ``sigma_tx_m`` and
+    ``sigma_ty_m`` describe (the true yaw of a recording is unknown)."""
+    person = pose.inverse()
+    ex, ey = person.tx - float(head_xy[0]), person.ty - float(head_xy[1])
+    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+    return c * ex - s * ey, s * ex + c * ey
+
+
 @dataclass(frozen=True, slots=True)
 class WindowResult:
-    """Both methods on one window; errors in metres (NaN: ours gave no pose)."""
+    """Both methods on one window; errors in metres (NaN: ours gave no pose);
+    ``ours_error_xy_m`` is ours along the human frame's axes
+    (:func:`person_error_human_m`)."""
 
     window: Window
     n_pairs: int
@@ -189,6 +208,7 @@ class WindowResult:
     baseline: BaselineResult
     ours_error_m: float
     baseline_error_m: float
+    ours_error_xy_m: tuple[float, float] = (math.nan, math.nan)
 
 
 def evaluate_window(
@@ -203,18 +223,21 @@ def evaluate_window(
                         settings=settings, fix_z_m=fix_z_m)
     base = solve_published(pairs.origins, pairs.directions, pairs.dots)
     ours_err = math.nan if ours.pose is None else person_error_m(ours.pose, head_xy)
+    ours_xy = (math.nan, math.nan) if ours.pose is None else person_error_human_m(ours.pose,
+                                                                                  head_xy)
     return WindowResult(window, len(pairs), ours, base, ours_err,
-                        person_error_m(base.pose, head_xy))
+                        person_error_m(base.pose, head_xy), ours_xy)
 
 
 def evaluate_recording(
     rec: Recording, model: PointingModel, settings: SolverSettings, *,
     window_s: float | None = 5.0, stride_s: float = 2.5, max_gap_s: float = 0.1,
-    fix_z_m: float | None = 0.0,
+    fix_z_m: float | None = 0.0, growing: bool = False,
 ) -> list[WindowResult]:
-    """Every window of the recording through both methods."""
+    """Every window of the recording through both methods (``growing``: see
+    :func:`windows`)."""
     return [evaluate_window(rec, model, settings, w, max_gap_s, fix_z_m)
-            for w in windows(rec, window_s, stride_s)]
+            for w in windows(rec, window_s, stride_s, growing=growing)]
 
 
 def yaw_spread_deg(sessions: list[int], yaws_rad: list[float]) -> float:
@@ -245,7 +268,9 @@ def summarize(results: list[WindowResult]) -> dict[str, object]:
     """The JSON-ready summary: per method the median and 90th percentile of the
     position error over the windows where ours gave a pose (the same windows for
     both), solve times, yaw spread and acceptance; ours also over its accepted
-    windows; the rejected windows with their reasons. No NaN: missing is None."""
+    windows; ``sigma_coverage``, the fraction of ours' error components (along the
+    human frame's x and y) within one sigma; the rejected windows with their
+    reasons. No NaN: missing is None."""
     solved = [r for r in results if r.ours.pose is not None]
     sessions = [r.window.session for r in solved]
     ours_yaw = [r.ours.pose.yaw for r in solved if r.ours.pose is not None]
@@ -266,15 +291,21 @@ def summarize(results: list[WindowResult]) -> dict[str, object]:
     rejected = [{"session": r.window.session, "start_s": round(r.window.start_s, 3),
                  "reason": r.ours.reason.name.lower(), "detail": r.ours.reason.value}
                 for r in results if not r.ours.accepted]
+    within = [abs(e) < sig for r in solved
+              for e, sig in zip(r.ours_error_xy_m, (r.ours.sigma_tx_m, r.ours.sigma_ty_m),
+                                strict=True)]
     return {"windows": len(results), "accepted": len(accepted), "ours": ours,
-            "baseline": base, "rejected": rejected}
+            "baseline": base, "rejected": rejected,
+            "sigma_coverage": round(float(np.mean(within)), 3) if within else None}
 
 
 @dataclass(frozen=True, slots=True)
 class StreamingSessionResult:
     """Streaming relloc over one session: when the first usable estimate came (seconds
     from the session's start, None if never) and its error, the error of the estimate
-    at the session's end (m; NaN without one), and the warm update times (ms)."""
+    at the session's end (m; NaN without one), the warm update times (ms), and at
+    each checkpoint window's end the error of the estimate then (NaN: none yet,
+    scored against that window's head marker) and whether it was usable."""
 
     session: int
     first_usable_s: float | None
@@ -282,29 +313,51 @@ class StreamingSessionResult:
     end_error_m: float
     end_usable: bool
     update_ms: list[float]
+    checkpoint_errors_m: tuple[float, ...] = ()
+    checkpoint_usable: tuple[bool, ...] = ()
 
 
 def stream_session(
     rec: Recording, model: PointingModel, settings: SolverSettings, session: int, *,
-    window_s: float = 5.0, max_gap_s: float = 0.1, fix_z_m: float | None = 0.0,
+    window_s: float | None = None, max_gap_s: float = 0.1, fix_z_m: float | None = 0.0,
+    checkpoints: Sequence[Window] = (),
 ) -> StreamingSessionResult:
-    """Push the session's pairs one by one through :class:`StreamingRelloc`, as the
-    daemon would, and score each estimate against the head marker seen so far."""
+    """Push the session's pairs one by one through :class:`StreamingRelloc` (window:
+    ``window_s``, default everything since the session started), as the daemon
+    would, and score each estimate against the head marker seen so far; at the end
+    of each of ``checkpoints`` (windows of this session) the estimate of that moment
+    is scored against the window's head marker, as the windowed methods are."""
     a, e = rec.sessions[session]
     index = np.arange(a, e)
     pairs = window_pairs(rec, model, index, max_gap_s)
     stream = StreamingRelloc(settings, window_s=window_s, fix_z_m=fix_z_m,
-                             capacity=max(len(pairs) + 1, settings.min_pairs + 1))
+                             capacity=max(len(pairs) + 1, 2 * settings.min_pairs + 1))
     t0 = float(rec.t_s[a])
     first: tuple[float, float] | None = None
-    last = None
+    last: StreamingEstimate | None = None
     ms: list[float] = []
+    marks = sorted((w for w in checkpoints if w.session == session), key=lambda w: w.end_s)
+    cp_err: list[float] = []
+    cp_usable: list[bool] = []
+
+    def score_until(t_s: float) -> None:
+        while len(cp_err) < len(marks) and marks[len(cp_err)].end_s <= t_s:
+            head = rec.head_xyz[marks[len(cp_err)].index, :2].mean(axis=0)
+            now = last
+            if now is None or now.pose is None:
+                cp_err.append(math.nan)
+                cp_usable.append(False)
+            else:
+                cp_err.append(person_error_m(now.pose, head))
+                cp_usable.append(now.usable)
+
     for k in range(len(pairs)):
+        score_until(float(pairs.t_s[k]))
         est = stream.push(float(pairs.t_s[k]), pairs.origins[k], pairs.directions[k],
                           pairs.dots[k])
         if est is None or est.pose is None:
             continue
-        if not est.cold:
+        if est.fitted and not est.cold:
             ms.append(est.update_ms)
         last = est
         if est.usable and first is None:
@@ -314,7 +367,8 @@ def stream_session(
     head_all = rec.head_xyz[index, :2].mean(axis=0)
     end_err = math.nan if last is None or last.pose is None else person_error_m(last.pose,
                                                                                 head_all)
+    score_until(math.inf)
     return StreamingSessionResult(
         session, None if first is None else first[0],
         math.nan if first is None else first[1], end_err,
-        bool(last is not None and last.usable), ms)
+        bool(last is not None and last.usable), ms, tuple(cp_err), tuple(cp_usable))

@@ -51,7 +51,10 @@ class ParticipantParams:
 
     ``noise_deg`` and ``bias_deg`` are RMS angles of the white and the drifting error
     (each split evenly over two axes). ``pitch_offset_deg`` is how far below what
-    they look at the person's arm points, all the time. A glance lasts ``glance_s``
+    they look at the person's arm points, all the time. ``origin_sd_m`` is the
+    standard deviation, per horizontal axis, of where the person's rays really meet
+    relative to the model's eyes (shoulder, posture: a body-model error drawn once
+    per person that no solver sees in the pairs). A glance lasts ``glance_s``
     and points ``glance_min_deg``..``glance_max_deg`` away; ``glance_fraction`` of
     the time is spent glancing.
 
@@ -60,7 +63,9 @@ class ParticipantParams:
     6 deg below the line of sight (5.8 deg fitted there), and an error that is mostly
     slow: the fit's residual there is about 0.8 deg with a correlation time of about
     0.8 s; 0.5 deg white and 1 deg drifting with periods around 3 s give 0.9 deg and
-    0.6 s.
+    0.6 s. Over whole sessions, where the noise has averaged out, both methods still
+    place that person 0.05-0.17 m off: ``origin_sd_m`` 0.1 m, the value of the
+    solver's ``body_sigma_m``.
     """
 
     lag_s: float = 0.0
@@ -68,6 +73,7 @@ class ParticipantParams:
     bias_deg: float = 1.0
     bias_period_s: float = 3.0
     pitch_offset_deg: float = 0.0
+    origin_sd_m: float = 0.1
     glance_fraction: float = 0.0
     glance_s: float = 0.4
     glance_min_deg: float = 20.0
@@ -127,6 +133,8 @@ class SimulatedParticipant:
         # Each term contributes amp^2 / 2 of variance; per-axis RMS = bias / sqrt(2).
         self._bias_amp = math.radians(p.bias_deg) / math.sqrt(_BIAS_TERMS)
         self._roll_freq = rng.uniform(0.2, 0.6)
+        dx, dy = rng.normal(0.0, p.origin_sd_m, 2)
+        self.origin_offset = np.array([dx, dy, 0.0])
 
     @property
     def pointing_model(self) -> PointingModel:
@@ -168,10 +176,12 @@ class SimulatedParticipant:
         return float(e[0]), float(e[1])
 
     def aim_point(self, t_s: float) -> FloatArray:
-        """Where the person's ray goes through at ``t_s`` (``human_footprint``)."""
+        """Where the person's ray goes through at ``t_s`` (``human_footprint``): the
+        direction is the one from where their rays really start (the model's eyes
+        moved by ``origin_offset``), the point lies along it from the model's eyes."""
         target = self.true_pose.apply(self.dot_at(t_s - self.params.lag_s))
         eye = self._model.body.eye
-        v = target - eye
+        v = target - (eye + self.origin_offset)
         dist = float(np.linalg.norm(v))
         u = v / dist
         left = np.array([-u[1], u[0], 0.0])

@@ -25,7 +25,8 @@ What differs from the published method (BFGS, numeric gradients, zero start):
   exact), kept only if it passes an F-test against the lag-0 fit that counts only
   the independent errors (the residual's correlation time).
 * **Quality**: mean angle, standard deviations from the Gauss-Newton covariance
-  inflated by the correlation time, pairs used/rejected/outliers, and an
+  inflated by the correlation time, plus the body model's error (which no number
+  of pairs reduces), pairs used/rejected/outliers, and an
   accept/reject reason, physically implausible poses included.
 
 :func:`refine_relloc` is the warm update of streaming relloc: a few iterations from
@@ -110,6 +111,7 @@ class SolverSettings:
     max_abs_tz_m: float
     max_range_m: float
     max_sigma_m: float
+    body_sigma_m: float
 
 
 @dataclass(frozen=True, slots=True)
@@ -121,7 +123,9 @@ class RellocResult:
     used pairs. ``lag_s`` is how long the arm trails the dot (negative: leads),
     relative to the times the pairs were built with; 0 unless the lag passed the
     test. Sigmas come from the Gauss-Newton covariance of the fit, inflated by the
-    residual's correlation time (``correlation_pairs``, in pairs). ``pitch_offset_rad``
+    residual's correlation time (``correlation_pairs``, in pairs); the position sigmas
+    add ``body_sigma_m`` in quadrature (where the person's rays really meet, off the
+    vertical through the eyes: no number of pairs reduces it). ``pitch_offset_rad``
     is how far every ray was raised (0 unless tz is held); ``detail`` gives the
     numbers behind a rejection.
     """
@@ -792,6 +796,10 @@ def _result(
         cov = s2 * tau * np.linalg.inv(h)
         for j in sig:
             sig[j] = math.sqrt(max(float(cov[free.index(j), free.index(j)]), 0.0))
+        # What no number of pairs reduces: the rays meet where the person's shoulder
+        # and posture put them, not exactly on the vertical through the eyes.
+        for j in (_TX, _TY):
+            sig[j] = math.hypot(sig[j], cfg.body_sigma_m)
     q = prob.q_vectors(x)
     span = _span_deg(q)
     detail = ""

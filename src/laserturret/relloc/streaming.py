@@ -1,4 +1,4 @@
-"""Streaming relloc (IROS 2018 sec. III): an estimate over a sliding window, per pair.
+"""Streaming relloc (IROS 2018 sec. III): an estimate updated per pair.
 
 The daemon pushes one pair per tick (a ray in ``human_footprint``, the dot in
 ``base_frame``, the ray's time in seconds) and gets the current estimate back. The
@@ -8,6 +8,14 @@ update is warm-started from the last estimate (:func:`refine_relloc`, a couple o
 Levenberg-Marquardt iterations on the current window, well under a millisecond).
 The batch solve runs again when the warm fit fails the batch rules for
 ``resolve_after`` updates in a row (the person moved, or the start was wrong).
+
+The window is either the last ``window_s`` seconds or (``window_s=None``) everything
+since the last :meth:`StreamingRelloc.reset`: a person standing still keeps pointing
+at the same geometry, and their error is mostly slow, so more of the session beats a
+short window (``docs/relloc.md``, real recordings). A growing window is thinned
+evenly to stay within ``max_pairs``: when it is full every second pair is dropped and
+from then on only every second (fourth, ...) pushed pair is kept, so an update costs
+the same at the first second and the fortieth.
 
 An estimate is *usable* when the batch rules accept it (the same code:
 :func:`refine_relloc` and :func:`solve_relloc` share the checks) and, on top,
@@ -49,7 +57,8 @@ class StreamingEstimate:
     ``pose`` is the pose of ``base_frame`` in ``human_footprint`` (as
     :class:`RellocResult`); ``usable`` says whether the daemon may act on it;
     ``result`` holds every quality field and the reason; ``update_ms`` is what this
-    push cost; ``cold`` is True when it ran the full batch solve.
+    push cost; ``cold`` is True when it ran the full batch solve; ``fitted`` is False
+    when a growing window thinned this pair away (the estimate is the previous one).
     """
 
     t_s: float
@@ -58,6 +67,7 @@ class StreamingEstimate:
     result: RellocResult
     update_ms: float
     cold: bool
+    fitted: bool = True
 
 
 def path_flatness(dots: FloatArray) -> float:
@@ -69,32 +79,37 @@ def path_flatness(dots: FloatArray) -> float:
 
 
 class StreamingRelloc:
-    """A sliding-window relloc estimator, updated per pair.
+    """A relloc estimator over a sliding or a growing window, updated per pair.
 
     Not thread-safe: push from one thread. Memory is bounded: the window lives in
-    preallocated arrays of ``capacity`` pairs (the oldest pairs beyond ``window_s``
-    or ``capacity`` are dropped).
+    preallocated arrays of ``capacity`` pairs (a sliding window drops the pairs older
+    than ``window_s`` or beyond ``capacity``; a growing one, ``window_s=None``, is
+    thinned to at most ``max_pairs``).
     """
 
     def __init__(
         self,
         settings: SolverSettings,
         *,
-        window_s: float = 5.0,
+        window_s: float | None = None,
+        max_pairs: int = 200,
         fix_z_m: float | None = 0.0,
-        usable_sigma_m: float = 0.15,
+        usable_sigma_m: float = 0.2,
         usable_residual_deg: float = 5.0,
         usable_min_s: float = 3.0,
         usable_min_flatness: float = 0.35,
         capacity: int = 1024,
         iterations: int = 1,
     ) -> None:
-        if not window_s > 0.0:
-            raise ValueError("window_s must be positive")
+        if window_s is not None and not window_s > 0.0:
+            raise ValueError("window_s must be positive (None: a growing window)")
         if capacity < max(settings.min_pairs, 5):
             raise ValueError("capacity must hold at least min_pairs pairs")
+        if window_s is None and not 2 * max(settings.min_pairs, 5) <= max_pairs <= capacity:
+            raise ValueError("max_pairs must lie between twice min_pairs and capacity")
         self._settings = settings
         self._window_s = window_s
+        self._max_pairs = max_pairs
         self._fix_z_m = fix_z_m
         self._usable_sigma_m = usable_sigma_m
         self._usable_residual_deg = usable_residual_deg
@@ -106,8 +121,12 @@ class StreamingRelloc:
         self._start = 0
         self._end = 0
         self._last: RellocResult | None = None
+        self._last_usable = False
         self._failures = 0
         self._since_tau = 0
+        # Growing window: keep every ``_keep_every``-th pushed pair; ``_pushed`` counts.
+        self._keep_every = 1
+        self._pushed = 0
 
     def __len__(self) -> int:
         return self._end - self._start
@@ -116,7 +135,10 @@ class StreamingRelloc:
         """Forget the window and the estimate (a new session)."""
         self._start = self._end = 0
         self._last = None
+        self._last_usable = False
         self._failures = 0
+        self._keep_every = 1
+        self._pushed = 0
 
     def push(
         self, t_s: float, origin: Vec3Like, direction: Vec3Like, dot: Vec3Like
@@ -134,6 +156,13 @@ class StreamingRelloc:
             row[3] * row[3] + row[4] * row[4] + row[5] * row[5] == 0.0
         ) or (len(self) and t_s < self._t[self._end - 1]):
             return None
+        self._pushed += 1
+        if self._window_s is None and (self._pushed - 1) % self._keep_every:
+            last = self._last
+            if last is None:
+                return None
+            return StreamingEstimate(t_s, last.pose, self._last_usable, last,
+                                     (time.perf_counter_ns() - t0) / 1e6, False, fitted=False)
         self._append(t_s, row)
         if len(self) < max(self._settings.min_pairs, 5):
             return None
@@ -157,14 +186,23 @@ class StreamingRelloc:
                                   fix_z_m=self._fix_z_m)
             self._failures = 0
         self._last = result
-        usable = (result.accepted and result.residual_deg < self._usable_residual_deg
-                  and max(result.sigma_tx_m, result.sigma_ty_m) < self._usable_sigma_m
-                  and float(t[-1] - t[0]) >= self._usable_min_s
-                  and path_flatness(w[:, 6:]) >= self._usable_min_flatness)
-        return StreamingEstimate(t_s, result.pose, usable, result,
+        self._last_usable = self._usable(result)
+        return StreamingEstimate(t_s, result.pose, self._last_usable, result,
                                  (time.perf_counter_ns() - t0) / 1e6, cold)
 
+    def _usable(self, result: RellocResult) -> bool:
+        """Whether the daemon may act on ``result``, an estimate on the current window."""
+        t = self._t[self._start:self._end]
+        return (result.accepted and result.residual_deg < self._usable_residual_deg
+                and max(result.sigma_tx_m, result.sigma_ty_m) < self._usable_sigma_m
+                and float(t[-1] - t[0]) >= self._usable_min_s
+                and path_flatness(self._data[self._start:self._end, 6:])
+                >= self._usable_min_flatness)
+
     def _append(self, t_s: float, row: tuple[float, ...]) -> None:
+        if self._window_s is None:
+            self._append_growing(t_s, row)
+            return
         cap = len(self._t)
         if self._end == cap:  # compact: move the live window to the front
             n = len(self)
@@ -179,3 +217,22 @@ class StreamingRelloc:
         cutoff = t_s - self._window_s
         while self._t[self._start] < cutoff:
             self._start += 1
+
+    def _append_growing(self, t_s: float, row: tuple[float, ...]) -> None:
+        """Append to the growing window; when it holds ``max_pairs``, keep every second
+        pair and from now on every second pair pushed (the spacing stays even)."""
+        if self._end - self._start >= self._max_pairs:
+            live = slice(self._start, self._end, 2)
+            n = len(range(self._start, self._end, 2))
+            self._t[:n] = self._t[live].copy()
+            self._data[:n] = self._data[live].copy()
+            self._start, self._end = 0, n
+            self._keep_every *= 2
+        elif self._end == len(self._t):
+            n = len(self)
+            self._t[:n] = self._t[self._start:self._end].copy()
+            self._data[:n] = self._data[self._start:self._end].copy()
+            self._start, self._end = 0, n
+        self._t[self._end] = t_s
+        self._data[self._end] = row
+        self._end += 1

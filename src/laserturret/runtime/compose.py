@@ -91,8 +91,9 @@ def build_pointing(body: BodyConfig, pointing: PointingConfig) -> PointingModel:
 
 
 def build_infinity(cfg: TrajectoryConfig, z_m: float = 0.0) -> Trajectory:
-    """The relloc infinity shape of ``[trajectory]`` (listing B.6)."""
-    return infinity(cfg.center_m, cfg.size_m, cfg.duration_s, cfg.rate_hz, z_m)
+    """The relloc infinity shape of ``[trajectory]`` (listing B.6), ``loops`` times."""
+    loop = infinity(cfg.center_m, cfg.size_m, cfg.duration_s, cfg.rate_hz, z_m)
+    return Trajectory(np.tile(loop.points_base, (cfg.loops, 1)), loop.rate_hz)
 
 
 def build_dwell(cfg: DwellConfig) -> DwellDetector:
@@ -125,6 +126,7 @@ def build_solver_settings(cfg: RellocConfig) -> SolverSettings:
         max_abs_tz_m=cfg.max_abs_tz_m,
         max_range_m=cfg.max_range_m,
         max_sigma_m=cfg.max_sigma_m,
+        body_sigma_m=cfg.body_sigma_m,
     )
 
 

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from laserturret.config import Settings
-from laserturret.geometry.trajectories import Trajectory, circle
+from laserturret.geometry.trajectories import Trajectory, circle, infinity
 from laserturret.log import get_logger
 from laserturret.record import (
     FanOut,
@@ -30,7 +30,7 @@ from laserturret.record import (
     SinkStatus,
     run_file_name,
 )
-from laserturret.runtime.compose import build_devices, build_infinity, build_models
+from laserturret.runtime.compose import build_devices, build_models
 from laserturret.runtime.demos import (
     draw,
     follow_arm,
@@ -107,7 +107,7 @@ def draw_shape(settings: Settings, shape: str) -> Trajectory:
     t = settings.trajectory
     if shape == "circle":
         return circle(t.center_m, t.size_m / 2.0, t.duration_s, t.rate_hz)
-    return build_infinity(t)
+    return infinity(t.center_m, t.size_m, t.duration_s, t.rate_hz)
 
 
 def _demo_coroutine(robot: Robot, options: RunOptions, settings: Settings,
