@@ -388,8 +388,14 @@ def _levenberg_marquardt(
     max_iterations: int,
     resume: _Fit | None = None,
     pitch_max_rad: float = 0.0,
+    last_trial_cost_only: bool = False,
 ) -> _Fit:
-    """Minimise the robust cost over the ``free`` parameters from ``x0`` (or ``resume``)."""
+    """Minimise the robust cost over the ``free`` parameters from ``x0`` (or ``resume``).
+
+    ``last_trial_cost_only``: the last iteration's trial point gets its angles and cost
+    but not a new Jacobian (the warm update of streaming relloc: a step from a close
+    start barely changes the Gauss-Newton matrix, which then comes from the start).
+    """
     if resume is not None:
         x, cost, g, h, th, w, lam = (resume.x, resume.cost, resume.g, resume.h, resume.angles,
                                      resume.weights, resume.lam)
@@ -413,7 +419,12 @@ def _levenberg_marquardt(
             xn[_LAG] = min(max(xn[_LAG], lag_bounds[0]), lag_bounds[1])
         if _PITCH in free:
             xn[_PITCH] = min(max(xn[_PITCH], -pitch_max_rad), pitch_max_rad)
-        trial = prob.linearize(xn, free)
+        if last_trial_cost_only and it == max_iterations:
+            th_n = prob.angles(xn, _LAG in free)
+            rho_n, w_n = _loss_weights(prob.loss, th_n * th_n / prob.scale2)
+            trial = (0.5 * prob.scale2 * float(rho_n.sum()), g, h, th_n, w_n)
+        else:
+            trial = prob.linearize(xn, free)
         if trial[0] < cost:
             moved = float(np.max(np.abs(xn - x)))
             drop = cost - trial[0]
@@ -663,7 +674,7 @@ def refine_relloc(
     else:
         x0[_PITCH] = 0.0
     fit = _levenberg_marquardt(prob, x0, free, (cfg.lag_min_s, cfg.lag_max_s), max_iterations,
-                               pitch_max_rad=pitch_max)
+                               pitch_max_rad=pitch_max, last_trial_cost_only=True)
     return _result(prob, fit, cfg, rejected, fit.iterations, start_ns,
                    start.correlation_pairs if reuse_correlation else None)
 

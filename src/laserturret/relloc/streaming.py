@@ -46,8 +46,8 @@ FloatArray = NDArray[np.float64]
 #: Warm updates in a row that fail the batch rules before the batch solve runs again.
 RESOLVE_AFTER = 25
 #: The errors' correlation time (for the sigmas) is measured again every this many
-#: updates (0.2 s at 50 Hz); in between the last value holds: it changes slowly.
-CORRELATION_EVERY = 10
+#: updates (0.5 s at 50 Hz); in between the last value holds: it changes slowly.
+CORRELATION_EVERY = 25
 
 
 @dataclass(frozen=True, slots=True)
