@@ -64,9 +64,10 @@ _LAMBDA_UP = 4.0
 _LAMBDA_DOWN = 1.0 / 3.0
 _LAMBDA_MAX = 1e10
 # Stop when a step moves no parameter more than this (metres / radians / seconds:
-# far below any physical resolution), or the cost falls by less than this fraction.
-_STEP_TOL = 1e-7
-_COST_RTOL = 1e-7
+# 10 um, 10 urad, 10 us, far below any physical resolution), or the cost falls by
+# less than this fraction (1e-7 cost a quarter more iterations for < 0.1 mm).
+_STEP_TOL = 1e-5
+_COST_RTOL = 1e-5
 # Each grid start gets this many iterations; only the best one is run to the end.
 _PROBE_ITERATIONS = 2
 # Below this sine the tangent error has no direction and angle/sine is taken as 1.
@@ -75,6 +76,9 @@ _TINY_SINE = 1e-14
 _LAG_SCAN = 5
 # The inverse Gauss-Newton matrix is meaningless above this condition number.
 _MAX_CONDITION = 1e12
+# No error variance is taken below this angle squared (an IMU resolves about 0.01 deg):
+# on exact rays what is left is convergence residue, which no extra parameter explains.
+_ANGLE_FLOOR_RAD = math.radians(0.01)
 
 
 class RellocReason(Enum):
@@ -740,7 +744,7 @@ def _significant(fit0: _Fit, fit1: _Fit, alpha: float, effective_fraction: float
     dof = effective_fraction * 2.0 * float(w.sum()) - len(fit1.free)
     if dof < 1.0:
         return False
-    f_stat = (s0 - s1) / max(s1 / dof, 1e-300)
+    f_stat = (s0 - s1) / max(s1 / dof, _ANGLE_FLOOR_RAD**2)
     return float(fdtrc(1.0, dof, f_stat)) < alpha
 
 
