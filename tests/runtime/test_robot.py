@@ -145,6 +145,45 @@ async def _drive(robot: Robot, goal: tuple[float, float]) -> None:
             await ticker
 
 
+async def test_after_a_hold_the_path_goes_on_from_where_it_was(robot: Robot) -> None:
+    # A path around the simulated world's wall (x = 0.8) and drop (y = -0.4).
+    path = [(0.3, 0.0), (0.5, 0.25), (0.5, 0.55), (0.2, 0.75), (-0.1, 0.75), (-0.3, 0.5)]
+    imu = robot.devices.imu
+    assert isinstance(imu, SimulatedImu)
+    ticker = asyncio.ensure_future(robot.run())
+    seen: list[tuple[int, int]] = []
+    where: list[tuple[float, float]] = []
+
+    def watch() -> bool:
+        if robot.path_progress is not None:
+            seen.append(robot.path_progress)
+        r = robot.frames.robot_in_odom
+        where.append((r.tx, r.ty))
+        return False
+
+    try:
+        drive = asyncio.ensure_future(robot.follow_path(path))
+        await until(lambda: watch() or (robot.path_progress or (0, 0))[0] >= 3, 60.0)
+        held_at = len(where)
+        imu.board.drop_link()  # IMU lost: the base holds, the drive is cancelled
+        await until(lambda: watch() or BaseStop.IMU_LOST in robot.holds)
+        await until(lambda: watch() or BaseStop.IMU_LOST not in robot.holds)
+        async with asyncio.timeout(60.0):
+            while not drive.done():
+                watch()
+                await asyncio.sleep(STEP_S)
+        result = drive.result()
+    finally:
+        ticker.cancel()
+        with pytest.raises(asyncio.CancelledError):
+            await ticker
+    assert result.reached and robot.path_progress is None
+    assert seen[0] == (0, 6) and seen[-1] == (5, 6)
+    # Never back to an earlier waypoint, and after the hold nowhere near the first.
+    assert [i for i, _ in seen] == sorted(i for i, _ in seen)
+    assert min(math.hypot(x - 0.3, y) for x, y in where[held_at:]) > 0.3
+
+
 async def test_a_bumper_aborts_the_drive_and_the_base_stays_stopped(robot: Robot) -> None:
     with pytest.raises(DemoAborted, match="safety"):
         await _drive(robot, (2.0, 0.0))  # the wall at x = 0.8 is in the way

@@ -100,6 +100,9 @@ async def _status_line(daemon: Daemon, interval_s: float) -> None:
             parts.append(f"relloc {done}/{total}")
         elif robot.last_relloc is not None:
             parts.append(f"residual {robot.last_relloc.residual_deg:4.1f} deg")
+        if robot.path_progress is not None:
+            done, total = robot.path_progress
+            parts.append(f"waypoint {done + 1}/{total}")
         holds = ",".join(h.value for h in robot.holds)
         if holds:
             parts.append(f"held: {holds}")

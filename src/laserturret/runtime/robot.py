@@ -214,6 +214,8 @@ class Robot:
         self.goal_odom: tuple[float, float] | None = None
         #: ``(dots drawn, dots in the shape)`` while a relloc runs.
         self.relloc_progress: tuple[int, int] | None = None
+        #: ``(waypoint heading for, waypoints)`` while a drawn path is followed.
+        self.path_progress: tuple[int, int] | None = None
         #: The latest relloc solve (accepted or not).
         self.last_relloc: RellocResult | None = None
 
@@ -674,11 +676,29 @@ class Robot:
         return self.drive(lambda: control.go_to_goal(
             self.devices.base, goal_odom, cfg, timeout_s=self.models.runtime.goal_timeout_s))
 
-    def follow_path(self, points_odom: list[tuple[float, float]]
-                    ) -> Awaitable[control.GoalResult]:
-        """Follow a drawn path (decimated, thesis 3.6.3; see :meth:`drive`)."""
+    async def follow_path(self, points_odom: list[tuple[float, float]]) -> control.GoalResult:
+        """Follow a drawn path (decimated, thesis 3.6.3; see :meth:`drive`). After a
+        hold the base goes on to the waypoint it was heading for, not back to the
+        path's start."""
         cfg = self.models.base_config
+        waypoints = control.decimate(points_odom, self.models.decimation_m)
         self.goal_odom = points_odom[-1]
-        return self.drive(lambda: control.follow_trajectory(
-            self.devices.base, points_odom, cfg, decimation_m=self.models.decimation_m,
-            timeout_s=self.models.runtime.goal_timeout_s))
+        heading_for = 0
+
+        def controller() -> Awaitable[control.GoalResult]:
+            start = heading_for
+
+            def progress(p: control.Progress) -> None:
+                nonlocal heading_for
+                heading_for = start + p.waypoint_index
+                self.path_progress = (heading_for, len(waypoints))
+
+            return control.follow_trajectory(
+                self.devices.base, waypoints[start:], cfg, progress=progress,
+                timeout_s=self.models.runtime.goal_timeout_s)
+
+        self.path_progress = (0, len(waypoints))
+        try:
+            return await self.drive(controller)
+        finally:
+            self.path_progress = None
