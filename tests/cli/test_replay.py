@@ -87,6 +87,8 @@ def test_a_recording_of_another_format_version_exits_2(
     ({"config": "{}", "demo": "draw", "seed": "one"}, "'seed' is not an integer"),
     ({"config": '{"servos": {"baud": -1}}', "demo": "draw", "seed": "1"}, "'config'"),
     ({"config": "{not json", "demo": "draw", "seed": "1"}, "'config'"),
+    ({"config": "{}", "demo": "draw", "seed": "1", "shape": "star"}, "'shape' 'star'"),
+    ({"config": "{}", "demo": "draw", "seed": "1", "loops": "x"}, "'loops' is not an integer"),
 ])
 def test_a_recording_without_what_replay_needs_exits_2(
         tmp_path: Path, capsys: pytest.CaptureFixture[str], meta: dict[str, str],

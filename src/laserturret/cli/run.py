@@ -16,7 +16,7 @@ from typing import Any
 from laserturret.cli import EXIT_NO_ANSWER, EXIT_OK, EXIT_USAGE
 from laserturret.config import Settings, load_settings
 from laserturret.errors import DeviceError
-from laserturret.runtime.daemon import DEMO_NAMES, Daemon, RunOptions, RunReport
+from laserturret.runtime.daemon import DEMO_NAMES, SHAPES, Daemon, RunOptions, RunReport
 from laserturret.runtime.loop import run as run_on_loop
 from laserturret.runtime.world import WorldError
 
@@ -29,7 +29,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                    help="simulated world: where the person stands and what they mean")
     p.add_argument("--wall", action="store_true",
                    help="follow-arm: the dot on the configured wall ([turret.wall])")
-    p.add_argument("--shape", choices=("infinity", "circle"), default="infinity",
+    p.add_argument("--shape", choices=SHAPES, default="infinity",
                    help="draw: the shape")
     p.add_argument("--loops", type=int, default=1, help="draw: how many times")
     p.add_argument("--repeat", action="store_true",

@@ -102,6 +102,10 @@ def _json_safe(value: Any) -> Any:
     return value
 
 
+#: The shapes ``draw`` draws.
+SHAPES = ("infinity", "circle")
+
+
 def draw_shape(settings: Settings, shape: str) -> Trajectory:
     """The shape ``draw`` draws, centred on the relloc shape's centre."""
     t = settings.trajectory
@@ -242,8 +246,10 @@ class Daemon:
         if path is None and self.settings.record.dir:
             path = str(run_file_name(self.settings.record.dir, self.options.demo))
         if path is not None:
-            meta = {"config": self.settings.model_dump_json(), "demo": self.options.demo,
-                    "seed": str(self.options.seed)}
+            opts = self.options
+            meta = {"config": self.settings.model_dump_json(), "demo": opts.demo,
+                    "seed": str(opts.seed), "wall": str(opts.wall).lower(),
+                    "shape": opts.shape, "loops": str(opts.loops)}
             recorder = McapRecorder(path, meta)
             if recorder.stats().status is SinkStatus.FAILED:
                 _LOG.error("recording not started", path=path, error=recorder.stats().error)

@@ -22,10 +22,12 @@ FAST: dict[str, dict[str, Any]] = {
 }
 
 
-def record_run(path: Path, demo: str, seed: int) -> RunReport:
-    """Run ``demo`` on the simulated world with :data:`FAST` settings, recording to ``path``."""
+def record_run(path: Path, demo: str, seed: int, **options: Any) -> RunReport:
+    """Run ``demo`` (with ``options`` of :class:`RunOptions`) on the simulated world with
+    :data:`FAST` settings, recording to ``path``."""
     async def main() -> RunReport:
-        daemon = Daemon(Settings(**FAST), RunOptions(demo, seed=seed, record=str(path)))
+        daemon = Daemon(Settings(**FAST),
+                        RunOptions(demo, seed=seed, record=str(path), **options))
         return await daemon.run(asyncio.Event())
 
     return run(main(), "asyncio")
@@ -42,8 +44,8 @@ def go_to_goal_recording(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path
 
 @pytest.fixture(scope="session")
 def draw_recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A recorded draw run."""
+    """A recorded draw run, of a circle (not the default shape)."""
     path = tmp_path_factory.mktemp("replay") / "draw.mcap"
-    report = record_run(path, "draw", seed=2)
+    report = record_run(path, "draw", seed=2, shape="circle")
     assert report.success, report.as_dict()
     return path

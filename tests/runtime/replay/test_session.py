@@ -27,6 +27,7 @@ def test_the_recording_holds_what_replay_needs(
     # samples the ticks happened to see.
     assert {0, 2, 4, 6, 8, 10} <= seqs
     assert source.demo == "go-to-goal" and source.seed == 3
+    assert (source.wall, source.shape, source.loops) == (False, "infinity", 1)
     assert source.timeline.buttons and source.timeline.odometry and source.timeline.ticks_ns
 
 
@@ -66,6 +67,7 @@ async def test_a_replayed_go_to_goal_decides_as_the_recorded_run(
 async def test_a_replayed_draw_decides_as_the_recorded_run(draw_recording: Path) -> None:
     with open_recording(draw_recording) as rec:
         source = load_replay(rec)
+    assert source.shape == "circle"  # the recorded option, replayed
     report = await replay(source)
     assert report.comparison.matched, report.as_dict()
     assert report.replayed.states == ("drawing", "done")

@@ -23,7 +23,7 @@ from laserturret.record.reader import Recording
 from laserturret.relloc.pairing import PairSet
 from laserturret.relloc.solver import RellocResult
 from laserturret.runtime.compose import build_devices
-from laserturret.runtime.daemon import DEMO_NAMES, Daemon, RunOptions, RunReport
+from laserturret.runtime.daemon import DEMO_NAMES, SHAPES, Daemon, RunOptions, RunReport
 from laserturret.runtime.replay.backends import (
     ReplayContext,
     ReplayMobileBase,
@@ -56,6 +56,9 @@ class ReplayInput:
     seed: int
     timeline: Timeline
     recorded: Decisions
+    wall: bool = False
+    shape: str = "infinity"
+    loops: int = 1
 
 
 @dataclass(frozen=True, slots=True)
@@ -120,10 +123,22 @@ def load_replay(recording: Recording) -> ReplayInput:
         seed = int(_meta(recording, "seed"))
     except ValueError as err:
         raise RecordingError(f"{path}: metadata 'seed' is not an integer") from err
+    # The demo's options (recordings before round 3 lack them: the defaults).
+    meta = recording.metadata
+    wall = meta.get("wall", "false")
+    shape = meta.get("shape", "infinity")
+    try:
+        loops = int(meta.get("loops", "1"))
+    except ValueError as err:
+        raise RecordingError(f"{path}: metadata 'loops' is not an integer") from err
+    if wall not in ("true", "false") or shape not in SHAPES or loops < 1:
+        raise RecordingError(f"{path}: metadata 'wall' {wall!r}, 'shape' {shape!r} or "
+                             f"'loops' {loops} is not an option of {demo}")
     messages = list(recording.messages((*TOPICS, *_DECISION_TOPICS)))
     timeline = build_timeline(messages, max_speed_mps=settings.mobile_base.max_speed_mps,
                               max_omega_radps=settings.mobile_base.max_omega_radps)
-    return ReplayInput(path, settings, demo, seed, timeline, recorded_decisions(messages))
+    return ReplayInput(path, settings, demo, seed, timeline, recorded_decisions(messages),
+                       wall == "true", shape, loops)
 
 
 def replay_settings(settings: Settings) -> Settings:
@@ -167,7 +182,9 @@ async def replay(source: ReplayInput) -> ReplayReport:
     settings = replay_settings(source.settings)
     context = ReplayContext(source.timeline)
     devices = build_devices(settings, context=context)
-    daemon = Daemon(settings, RunOptions(source.demo, seed=source.seed), devices=devices)
+    daemon = Daemon(settings, RunOptions(source.demo, seed=source.seed, wall=source.wall,
+                                         shape=source.shape, loops=source.loops),
+                    devices=devices)
     results = _Results()
     daemon.robot.observers.append(results)
     stop = asyncio.Event()
