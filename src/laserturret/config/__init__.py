@@ -128,6 +128,31 @@ class Settings(BaseSettings):
         return (env_settings, init_settings)
 
 
+class _RecordedSettings(Settings):
+    """Settings from the given values alone: the environment is not consulted."""
+
+    @classmethod
+    def settings_customise_sources(
+        cls,
+        settings_cls: type[BaseSettings],
+        init_settings: PydanticBaseSettingsSource,
+        env_settings: PydanticBaseSettingsSource,
+        dotenv_settings: PydanticBaseSettingsSource,
+        file_secret_settings: PydanticBaseSettingsSource,
+    ) -> tuple[PydanticBaseSettingsSource, ...]:
+        return (init_settings,)
+
+
+def recorded_settings(values: dict[str, Any]) -> Settings:
+    """Validate a configuration kept with a run (a recording's), without the environment:
+    a ``LASERTURRET_*`` variable of today must not change what was recorded.
+
+    Raises:
+        pydantic.ValidationError: ``values`` is not a valid configuration.
+    """
+    return _RecordedSettings(**values)
+
+
 def _read_toml(path: Path) -> dict[str, Any]:
     try:
         with path.open("rb") as f:

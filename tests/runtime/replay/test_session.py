@@ -8,6 +8,8 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import pytest
+
 from laserturret.record import channels as ch
 from laserturret.record import open_recording
 from laserturret.runtime.daemon import RunReport
@@ -32,7 +34,8 @@ def test_the_recording_holds_what_replay_needs(
 
 
 def test_replay_settings_put_every_role_on_replay_and_record_nothing(
-        go_to_goal_recording: tuple[Path, RunReport]) -> None:
+        go_to_goal_recording: tuple[Path, RunReport], monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("LASERTURRET_TRAJECTORY__DURATION_S", "4.0")  # not what was recorded
     with open_recording(go_to_goal_recording[0]) as rec:
         settings = replay_settings(load_replay(rec).settings)
     assert {settings.servos.backend, settings.mobile_base.backend, settings.imu.backend,

@@ -17,7 +17,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from laserturret.config import Settings
+from laserturret.config import Settings, recorded_settings
 from laserturret.errors import RecordingError
 from laserturret.record.reader import Recording
 from laserturret.relloc.pairing import PairSet
@@ -106,7 +106,7 @@ def load_replay(recording: Recording) -> ReplayInput:
     path = str(recording.path)
     try:
         data = json.loads(_meta(recording, "config"))
-        settings = Settings(**data)
+        settings = recorded_settings(data)
     except (ValueError, TypeError) as err:
         if isinstance(err, ValidationError) and err.errors():
             first = err.errors()[0]
