@@ -21,6 +21,7 @@ import asyncio
 import contextlib
 import math
 from collections import deque
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,7 +29,6 @@ from numpy.typing import NDArray
 
 from laserturret.config.servos import JointConfig
 from laserturret.devices.feedback import CUE_SOUND, Cue
-from laserturret.devices.mobile_base import BaseSound
 from laserturret.geometry.frames import Pose4
 from laserturret.geometry.planes import FLOOR, Plane
 from laserturret.geometry.turret import JointAngles, Turret
@@ -57,6 +57,23 @@ class ServoMounting:
 
     pan: JointConfig
     tilt: JointConfig
+
+
+_CUE_OF_SOUND = {int(s): c for c, s in CUE_SOUND.items() if s is not None}
+
+
+def next_cue(
+    sounds: Sequence[int | tuple[int, int]], start: int, wanted: Collection[Cue]
+) -> tuple[Cue | None, int]:
+    """The first of ``wanted`` among the base's ``sounds[start:]`` (sound sequence
+    numbers; notes are ``(note, ms)`` and mean no cue) and the index just after it;
+    ``(None, len(sounds))`` when none of them is wanted (those were heard and passed)."""
+    for i in range(start, len(sounds)):
+        s = sounds[i]
+        cue = _CUE_OF_SOUND.get(s) if isinstance(s, int) else None
+        if cue is not None and cue in wanted:
+            return cue, i + 1
+    return None, len(sounds)
 
 
 class Scene:
@@ -162,25 +179,13 @@ class Scene:
 
     # --- the person's senses and hands -----------------------------------------------
 
-    def heard(self) -> list[Cue]:
-        """The cues the base has played since the last call (a person hears them)."""
-        sounds = self.kobuki.sounds[self._heard:]
-        self._heard = len(self.kobuki.sounds)
-        by_sound = {s: c for c, s in CUE_SOUND.items() if s is not None}
-        cues: list[Cue] = []
-        for s in sounds:
-            if isinstance(s, int) and s in BaseSound._value2member_map_:
-                cue = by_sound.get(BaseSound(s))
-                if cue is not None:
-                    cues.append(cue)
-        return cues
-
     async def hear(self, *wanted: Cue) -> Cue:
-        """Wait until one of ``wanted`` is heard; returns it."""
+        """Wait until one of ``wanted`` is heard; returns it. Sounds played after it
+        are left for the next call (two cues may come in one poll)."""
         while True:
-            for cue in self.heard():
-                if cue in wanted:
-                    return cue
+            cue, self._heard = next_cue(self.kobuki.sounds, self._heard, wanted)
+            if cue is not None:
+                return cue
             await asyncio.sleep(STEP_S)
 
     async def press_button(self) -> None:
