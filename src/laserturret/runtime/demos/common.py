@@ -1,4 +1,5 @@
-"""What every demo shares: its outcome, and relloc with announced, retried rejections."""
+"""What every demo shares: its outcome, relloc with announced, retried rejections, and
+the end of a drive."""
 
 from __future__ import annotations
 
@@ -54,3 +55,16 @@ async def relloc_until_accepted(robot: Robot, machine: StateMachine[S], wait: S,
     assert result is not None
     raise DemoAborted(f"relloc rejected {attempts} times (last: {result.reason.value})",
                       outcome)
+
+
+def finish_drive(robot: Robot, machine: StateMachine[S], done: S, outcome: DemoOutcome,
+                 drive: GoalResult, missed: str) -> DemoOutcome:
+    """After the base's drive: the dot off, the outcome (``missed`` says why it failed),
+    the ``done`` state and its cue."""
+    outcome.drive = drive
+    robot.laser_target = None
+    outcome.success = drive.reached
+    outcome.reason = "" if drive.reached else missed
+    machine.go(done, reached=drive.reached)
+    robot.feedback.cue(Cue.DONE if outcome.success else Cue.FAULT)
+    return outcome

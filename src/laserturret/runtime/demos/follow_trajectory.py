@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from laserturret.devices.feedback import Cue
-from laserturret.runtime.demos.common import DemoOutcome, relloc_until_accepted
+from laserturret.runtime.demos.common import DemoOutcome, finish_drive, relloc_until_accepted
 from laserturret.runtime.demos.machine import StateMachine
 from laserturret.runtime.robot import Robot
 from laserturret.runtime.targets import Frame, Target
@@ -57,10 +57,5 @@ async def run(robot: Robot, machine: StateMachine[State]) -> DemoOutcome:
     outcome.goal_odom = path[-1]
     robot.laser_target = Target.at(Frame.ODOM, (path[-1][0], path[-1][1], 0.0))
     machine.go(State.FOLLOWING, points=len(path))
-    outcome.drive = await robot.follow_path(path)
-    robot.laser_target = None
-    outcome.success = outcome.drive.reached
-    outcome.reason = "" if outcome.drive.reached else "path end not reached in time"
-    machine.go(State.DONE, reached=outcome.drive.reached)
-    robot.feedback.cue(Cue.DONE if outcome.success else Cue.FAULT)
-    return outcome
+    drive = await robot.follow_path(path)
+    return finish_drive(robot, machine, State.DONE, outcome, drive, "path end not reached in time")

@@ -6,7 +6,7 @@ from __future__ import annotations
 from enum import Enum
 
 from laserturret.devices.feedback import Cue
-from laserturret.runtime.demos.common import DemoOutcome, relloc_until_accepted
+from laserturret.runtime.demos.common import DemoOutcome, finish_drive, relloc_until_accepted
 from laserturret.runtime.demos.machine import StateMachine
 from laserturret.runtime.robot import Robot
 from laserturret.runtime.targets import Frame, Target
@@ -43,10 +43,5 @@ async def run(robot: Robot, machine: StateMachine[State]) -> DemoOutcome:
     # The goal is fixed in odom: the dot stays on it while the base drives (listing B.3).
     robot.laser_target = Target.at(Frame.ODOM, (float(gx), float(gy), 0.0))
     machine.go(State.MOVING, goal_odom=[round(float(gx), 3), round(float(gy), 3)])
-    outcome.drive = await robot.drive_to(outcome.goal_odom)
-    robot.laser_target = None
-    outcome.success = outcome.drive.reached
-    outcome.reason = "" if outcome.drive.reached else "goal not reached in time"
-    machine.go(State.DONE, reached=outcome.drive.reached)
-    robot.feedback.cue(Cue.DONE if outcome.success else Cue.FAULT)
-    return outcome
+    drive = await robot.drive_to(outcome.goal_odom)
+    return finish_drive(robot, machine, State.DONE, outcome, drive, "goal not reached in time")
