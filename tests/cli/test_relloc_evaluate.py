@@ -4,14 +4,17 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from laserturret.cli import main
+from laserturret.config import load_settings
 from laserturret.geometry.frames import Pose4
 from laserturret.geometry.pointing import BodyMeasures, PointingModel
+from laserturret.runtime.compose import build_pointing
 
 #: A Myo on the upper arm, the published body (docs/relloc.md).
 MYO_TOML = """
@@ -26,6 +29,11 @@ wrist_to_fingertip_m = 0.18
 imu_mount_quat = [0.0, 0.0, 0.0, 1.0]
 arm_axis = [-1.0, 0.0, 0.0]
 """
+#: The shipped example config for a Myo on the upper arm.
+MYO_EXAMPLE = Path(__file__).resolve().parents[2] / "docs" / "examples" / "myo-upper-arm.toml"
+#: The real IROS 2018 recording, when present (users do not have it).
+REAL = Path(os.environ.get("LASERTURRET_RELLOC_RECORDING", Path(__file__).resolve().parents[3]
+                           / "shared" / "data" / "iros2018_relloc_triangle.npz"))
 #: Where the person stands in the robot frame (x, y, heading) and the Myo's yaw origin.
 PERSON = (2.3, -1.1, 2.4)
 IMU_YAW = 0.9
@@ -181,3 +189,27 @@ def test_growing_windows_start_at_their_session_start(
     assert out["ours"]["pos_p90_m"] < 0.01
     # Exact rays: the sigmas hold the body model's 0.1 m, every error is inside.
     assert out["sigma_coverage"] == 1.0
+
+
+def test_the_myo_example_config_is_the_upper_arm_ray() -> None:
+    settings = load_settings(MYO_EXAMPLE)
+    model = build_pointing(settings.body, settings.pointing)
+    assert model.body.eye_height_m == model.body.shoulder_height_m == 1.47
+    assert model.arm_axis == (-1.0, 0.0, 0.0) and model.body.shoulder_y_m == 0.0
+
+
+@pytest.mark.skipif(not REAL.is_file(), reason="the real relloc recording is not present")
+def test_on_the_real_recording_streaming_halves_the_published_error(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    # The figures of docs/relloc.md: a regression check on the one recording we have,
+    # not a target it was tuned to.
+    assert evaluate(MYO_EXAMPLE, str(REAL), "--json", "--streaming") == 0
+    out = json.loads(capsys.readouterr().out)
+    ours, published, streaming = out["ours"], out["baseline"], out["streaming"]
+    assert out["windows"] == 46 and out["accepted"] == 46
+    assert ours["pos_median_m"] <= published["pos_median_m"]
+    assert ours["pos_p90_m"] <= published["pos_p90_m"]
+    assert streaming["pos_median_m"] <= 0.5 * published["pos_median_m"]
+    assert streaming["pos_p90_m"] <= published["pos_p90_m"]
+    assert 0.5 <= out["sigma_coverage"] <= 0.85
