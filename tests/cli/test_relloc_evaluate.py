@@ -170,6 +170,19 @@ def test_streaming_reports_each_session(
     assert "usable at 6 of 6" in text
 
 
+def test_sessions_shorter_than_the_streaming_window_budget_stream_too(
+    tmp_path: Path, myo_config: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "short.npz"
+    t = np.arange(0.0, 30.0, 1.0 / 30.0)
+    # Two sessions of 5.5 s (165 pairs: fewer than the growing window's 200).
+    make_recording(path, button=(((t > 2.0) & (t < 7.5)) | ((t > 16.0) & (t < 21.5))
+                                 ).astype(np.int8))
+    assert evaluate(myo_config, str(path), "--json", "--streaming") == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["windows"] == 2 and out["streaming"]["usable_windows"] == 2
+
+
 def test_growing_windows_start_at_their_session_start(
     rec: Path, myo_config: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

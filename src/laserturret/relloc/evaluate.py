@@ -331,7 +331,7 @@ def stream_session(
     index = np.arange(a, e)
     pairs = window_pairs(rec, model, index, max_gap_s)
     stream = StreamingRelloc(settings, window_s=window_s, fix_z_m=fix_z_m,
-                             capacity=max(len(pairs) + 1, 2 * settings.min_pairs + 1))
+                             capacity=max(len(pairs) + 1, 1024))
     t0 = float(rec.t_s[a])
     first: tuple[float, float] | None = None
     last: StreamingEstimate | None = None

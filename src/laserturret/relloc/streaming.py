@@ -220,19 +220,14 @@ class StreamingRelloc:
 
     def _append_growing(self, t_s: float, row: tuple[float, ...]) -> None:
         """Append to the growing window; when it holds ``max_pairs``, keep every second
-        pair and from now on every second pair pushed (the spacing stays even)."""
-        if self._end - self._start >= self._max_pairs:
-            live = slice(self._start, self._end, 2)
-            n = len(range(self._start, self._end, 2))
-            self._t[:n] = self._t[live].copy()
-            self._data[:n] = self._data[live].copy()
-            self._start, self._end = 0, n
+        pair and from now on every second pair pushed (the spacing stays even). The
+        window always starts at index 0 and holds at most ``max_pairs <= capacity``."""
+        if self._end >= self._max_pairs:
+            n = (self._end + 1) // 2
+            self._t[:n] = self._t[:self._end:2].copy()
+            self._data[:n] = self._data[:self._end:2].copy()
+            self._end = n
             self._keep_every *= 2
-        elif self._end == len(self._t):
-            n = len(self)
-            self._t[:n] = self._t[self._start:self._end].copy()
-            self._data[:n] = self._data[self._start:self._end].copy()
-            self._start, self._end = 0, n
         self._t[self._end] = t_s
         self._data[self._end] = row
         self._end += 1
