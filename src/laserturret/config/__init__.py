@@ -16,7 +16,7 @@ import types
 import typing
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 from pydantic import BaseModel, Field, ValidationError
 from pydantic_settings import (
@@ -114,6 +114,9 @@ class Settings(BaseSettings):
     sim: SimConfig = SimConfig()
     record: RecordConfig = RecordConfig()
 
+    #: Whether ``LASERTURRET_*`` variables apply (not to a recorded config).
+    environment: ClassVar[bool] = True
+
     @classmethod
     def settings_customise_sources(
         cls,
@@ -125,22 +128,13 @@ class Settings(BaseSettings):
     ) -> tuple[PydanticBaseSettingsSource, ...]:
         # The file's contents arrive as init arguments (see load_settings), which
         # would outrank the environment; put the environment first instead.
-        return (env_settings, init_settings)
+        return (env_settings, init_settings) if cls.environment else (init_settings,)
 
 
 class _RecordedSettings(Settings):
     """Settings from the given values alone: the environment is not consulted."""
 
-    @classmethod
-    def settings_customise_sources(
-        cls,
-        settings_cls: type[BaseSettings],
-        init_settings: PydanticBaseSettingsSource,
-        env_settings: PydanticBaseSettingsSource,
-        dotenv_settings: PydanticBaseSettingsSource,
-        file_secret_settings: PydanticBaseSettingsSource,
-    ) -> tuple[PydanticBaseSettingsSource, ...]:
-        return (init_settings,)
+    environment: ClassVar[bool] = False
 
 
 def recorded_settings(values: dict[str, Any]) -> Settings:
