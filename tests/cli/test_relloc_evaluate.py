@@ -107,6 +107,7 @@ def test_window_and_stride_flags_and_the_text_report(
     assert evaluate(myo_config, str(rec), "--window-s", "4", "--stride-s", "4") == 0
     text = capsys.readouterr().out
     assert "ours: position error median" in text and "baseline: position error" in text
+    assert "ours: 100 % of the errors (x, y) within one sigma" in text
     assert text.count("accepted\n") == 4  # 2 windows of 4 s in each 12 s session
 
 

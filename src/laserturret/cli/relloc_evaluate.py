@@ -123,6 +123,10 @@ def _evaluate(args: argparse.Namespace) -> int:
               f"p90 {_fmt(s['pos_p90_m'])} m; yaw spread {s['yaw_spread_deg']:.2f} deg; "
               f"solve median {_fmt(s['solve_median_ms'])} ms, p90 {_fmt(s['solve_p90_ms'])} ms; "
               f"accepted {s['accepted']} of {summary['windows']}")
+    coverage = summary["sigma_coverage"]
+    if isinstance(coverage, float):
+        print(f"    ours: {100 * coverage:.0f} % of the errors (x, y) within one sigma "
+              "(about 68 % if the sigmas are honest)")
     if args.streaming:
         out = _streaming_json(streams)
         for st in out["sessions"]:
