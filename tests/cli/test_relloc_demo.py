@@ -1,4 +1,4 @@
-"""``laserturret relloc demo``: the whole chain on the simulated devices, in real time."""
+"""``laserturret relloc demo``: the daemon's relloc-mark on the simulated devices."""
 
 from __future__ import annotations
 
@@ -7,25 +7,32 @@ import json
 import pytest
 
 from laserturret.cli import main
+from laserturret.cli.relloc_demo import simulated_settings
+from laserturret.config import Settings
 
 
-def test_demo_localizes_the_simulated_person(capsys: pytest.CaptureFixture[str]) -> None:
-    code = main(["--log-level", "warning", "relloc", "demo", "--seed", "2", "--json"])
+def test_demo_localizes_the_simulated_person_and_marks_them(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    code = main(["--log-level", "warning", "relloc", "demo", "--seed", "2", "--lag", "0.25",
+                 "--json"])
     report = json.loads(capsys.readouterr().out)
-    assert code == 0
-    assert report["accepted"] is True
-    # Each of the 250 ticks commanded its dot, or was skipped as an overrun (the overruns
-    # also count the ticks of the held tail).
-    assert report["dots_commanded"] <= 250 <= report["dots_commanded"] + report["tick_overruns"]
-    # The bus contract: a command not yet sent is superseded by the next, never queued,
-    # and the newest is always sent; the mark after the shape is one more command.
-    assert 0 < report["servo_syncwrites"] <= report["dots_commanded"] + 1
-    # Every pair is a ray matched with a dot; how many rays arrive depends on how much
-    # CPU the emulated bracelet got, which a loaded machine decides.
-    assert 0 < report["n_pairs"] <= report["rays"]
-    assert report["user_error_m"] < 0.3
-    assert 0.1 < report["lag_s"] < 0.4  # the person trails the dot by 0.25 s
-    assert report["marked_user_base_m"] is not None
+    assert code == 0 and report["success"] is True
+    assert report["demo"] == "relloc-mark" and report["relloc_accepted"] is True
+    assert report["states"][-2:] == ["marking_realloc", "done"]
+    assert report["relloc_position_error_m"] < 0.3 and report["mark_error_m"] < 0.3
+    assert 0.1 < report["relloc_lag_s"] < 0.4  # the person trails the dot by 0.25 s
+    assert report["shutdown"] == {"base_stopped": True, "laser_off": True,
+                                  "turret_parked": True}
+
+
+def test_every_role_is_simulated_and_the_flags_set_the_person() -> None:
+    hw = Settings(servos={"backend": "dynamixel"}, mobile_base={"backend": "kobuki"},
+                  imu={"backend": "metawear"}, laser={"backend": "kobuki"})
+    s = simulated_settings(hw, 0.4, None)
+    assert {s.servos.backend, s.mobile_base.backend, s.imu.backend, s.laser.backend} == {"sim"}
+    assert s.sim.participant.lag_s == 0.4
+    assert s.sim.participant.noise_deg == hw.sim.participant.noise_deg  # not given: kept
 
 
 @pytest.mark.parametrize("bad", [["--seed", "-1"], ["--noise-deg", "-2"], ["--lag", "nan"],

@@ -1,122 +1,75 @@
 """``laserturret relloc demo``: a whole relloc on the simulated devices, in real time.
 
-The real MetaWear client talks to the bracelet emulator, worn by a simulated person;
-the real Dynamixel driver (dynamixel-sdk) drives the servo-bus simulator over a pty;
-the turret draws the infinity shape at 50 Hz, the rays are paired with the dots and
-relloc solves off the loop. Then the turret marks where it thinks the person stands.
+The daemon's ``relloc-mark`` demo (``laserturret run relloc-mark``) on the simulated
+world, every device role on its simulator whatever the config names, with the
+simulated person's lag and pointing noise from the flags: the person presses the
+bracelet's button, follows the infinity shape the turret draws, relloc solves off the
+loop, and the turret marks where it believes the person stands (thesis 4.2).
+Exit codes: 0 relloc accepted and the person marked; 2 bad flags or config; 3 no
+accepted estimate (or a device that failed to start).
 """
 
 from __future__ import annotations
 
 import argparse
-import asyncio
 import json
-import math
 import sys
 
 from laserturret.cli import EXIT_NO_ANSWER, EXIT_OK, EXIT_USAGE
 from laserturret.cli._args import participant_problems
+from laserturret.cli.run import print_summary, run_demo
 from laserturret.config import Settings, load_settings
-from laserturret.devices.metawear.client import MetaWearImu
-from laserturret.geometry.frames import wrap_angle
-from laserturret.geometry.turret import Unreachable
-from laserturret.relloc.participant import ParticipantParams
-from laserturret.runtime.compose import (
-    build_infinity,
-    build_pointing,
-    build_servo_bus,
-    build_solver_settings,
-    build_turret,
-)
-from laserturret.runtime.loop import run
-from laserturret.runtime.relloc_session import run_relloc_session
-from laserturret.runtime.tick import monotonic_ns
-from laserturret.sim.relloc_scenario import RellocScenario, user_position_error_m
+from laserturret.errors import DeviceError
+from laserturret.runtime.daemon import RunOptions
+from laserturret.runtime.world import WorldError
 
-#: How long the dot rests on the estimated user before the demo ends.
-MARK_HOLD_S = 0.5
+#: The roles the demo puts on their simulators.
+_ROLES = ("servos", "mobile_base", "imu", "laser")
 
 
 def register_demo(cmds: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     """Add ``relloc demo`` to the relloc command group."""
-    demo = cmds.add_parser("demo", help="run a whole relloc on the simulated devices (~7 s)")
+    demo = cmds.add_parser("demo", help="a whole relloc on the simulated devices (~10 s)")
     demo.add_argument("--seed", type=int, default=3, help="where the person stands (default 3)")
-    demo.add_argument("--lag", type=float, default=0.25, metavar="S",
-                      help="the person's reaction lag in seconds (default 0.25)")
-    demo.add_argument("--noise-deg", type=float, default=2.0, metavar="D",
-                      help="RMS pointing noise in degrees (default 2)")
-    demo.add_argument("--json", action="store_true", help="print one JSON object")
+    demo.add_argument("--lag", type=float, default=None, metavar="S",
+                      help="the person trails the dot by S seconds (default: [sim.participant])")
+    demo.add_argument("--noise-deg", type=float, default=None, metavar="D",
+                      help="RMS of the person's arm sway in degrees (default: [sim.participant])")
+    demo.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     demo.set_defaults(func=_demo)
 
 
+def simulated_settings(settings: Settings, lag_s: float | None,
+                       noise_deg: float | None) -> Settings:
+    """``settings`` with every device role on its simulator and the person's lag and
+    noise replaced where given."""
+    person = settings.sim.participant.model_copy(update={
+        k: v for k, v in (("lag_s", lag_s), ("noise_deg", noise_deg)) if v is not None})
+    update: dict[str, object] = {
+        role: getattr(settings, role).model_copy(update={"backend": "sim"}) for role in _ROLES}
+    update["sim"] = settings.sim.model_copy(update={"participant": person})
+    return settings.model_copy(update=update)
+
+
 def _demo(args: argparse.Namespace) -> int:
-    problems = participant_problems(args.lag, args.noise_deg, args.seed)
+    problems = participant_problems(0.0 if args.lag is None else args.lag,
+                                    0.0 if args.noise_deg is None else args.noise_deg, args.seed)
     if problems:
         print(f"laserturret: relloc demo: {'; '.join(problems)}", file=sys.stderr)
         return EXIT_USAGE
-    settings = load_settings(args.config)
-    params = ParticipantParams(lag_s=args.lag, noise_deg=args.noise_deg)
-    report = run(_run(settings, params, args.seed), settings.loop.event_loop)
-    if args.json:
-        print(json.dumps(report))
-    else:
-        for key, value in report.items():
-            print(f"{key:22s} {value}")
-    return EXIT_OK if report["accepted"] else EXIT_NO_ANSWER
-
-
-async def _run(settings: Settings, params: ParticipantParams, seed: int) -> dict[str, object]:
-    turret = build_turret(settings.turret)
-    trajectory = build_infinity(settings.trajectory)
-    model = build_pointing(settings.body, settings.pointing)
-    scenario = RellocScenario.make(model, params, seed, settings.trajectory.center_m)
-    # The demo always drives the simulator, whatever backend the config names.
-    servos = build_servo_bus(settings.servos.model_copy(update={"backend": "sim"}))
-    imu = MetaWearImu(settings.imu, scenario.board.transport_factory)
-    await servos.start()
+    settings = simulated_settings(load_settings(args.config), args.lag, args.noise_deg)
     try:
-        await imu.start()
-        try:
-            scenario.start_following(trajectory)
-            session = await run_relloc_session(
-                servos=servos, imu=imu, turret=turret, pointing=model,
-                trajectory=trajectory, settings=build_solver_settings(settings.relloc),
-            )
-            result = session.result
-            marked: object = None
-            if result.pose is not None:
-                # Thesis 4.2: the turret points at where it believes the user stands.
-                user = result.pose.inverse()
-                mark = turret.solve((user.tx, user.ty, 0.0))
-                if isinstance(mark, Unreachable):
-                    marked = f"not marked: {mark.reason.name.lower()}"
-                else:
-                    servos.command(mark.pan_rad, mark.tilt_rad, monotonic_ns())
-                    marked = [round(user.tx, 3), round(user.ty, 3)]
-                    await asyncio.sleep(MARK_HOLD_S)
-        finally:
-            await imu.close()
-    finally:
-        await servos.close()
-    true_user = scenario.user_in_base()
-    status = servos.status()
-    return {
-        "accepted": result.accepted,
-        "reason": result.reason.value,
-        "true_user_base_m": [round(true_user[0], 3), round(true_user[1], 3)],
-        "marked_user_base_m": marked,
-        "user_error_m": None if result.pose is None
-        else round(user_position_error_m(scenario.true_pose, result.pose), 3),
-        "yaw_error_deg": None if result.pose is None
-        else round(math.degrees(abs(wrap_angle(result.pose.yaw - scenario.true_pose.yaw))), 2),
-        "residual_deg": round(result.residual_deg, 2) if math.isfinite(result.residual_deg)
-        else None,
-        "lag_s": round(result.lag_s, 3),
-        "n_pairs": result.n_pairs,
-        "solve_ms": round(result.solve_ms, 2),
-        "dots_commanded": session.dots_commanded,
-        "rays": session.rays,
-        "servo_syncwrites": status.sent,
-        "tick_overruns": session.ticks.overruns,
-        "tick_lateness_p99_ms": round(session.ticks.lateness_p99_ms, 2),
-    }
+        report = run_demo(settings, RunOptions("relloc-mark", seed=args.seed),
+                          status=not args.json and sys.stderr.isatty())
+    except WorldError as err:
+        print(f"laserturret: relloc demo: {err}", file=sys.stderr)
+        return EXIT_USAGE
+    except DeviceError as err:
+        print(f"laserturret: relloc demo: a device failed to start: {err}", file=sys.stderr)
+        return EXIT_NO_ANSWER
+    summary = report.as_dict()
+    if args.json:
+        print(json.dumps(summary, allow_nan=False))
+    else:
+        print_summary(summary)
+    return EXIT_OK if report.success else EXIT_NO_ANSWER

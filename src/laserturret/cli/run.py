@@ -50,8 +50,7 @@ def _run(args: argparse.Namespace) -> int:
     options = RunOptions(args.demo, args.seed, args.wall, args.shape, args.loops, args.repeat,
                          args.record, args.live)
     try:
-        report = run_on_loop(_main(settings, options, status=not args.json and sys.stderr.isatty()),
-                             settings.loop.event_loop)
+        report = run_demo(settings, options, status=not args.json and sys.stderr.isatty())
     except WorldError as err:
         print(f"laserturret: run: {err}", file=sys.stderr)
         return EXIT_USAGE
@@ -62,8 +61,19 @@ def _run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, allow_nan=False))
     else:
-        _print_summary(summary)
+        print_summary(summary)
     return EXIT_OK if report.success or report.interrupted else EXIT_NO_ANSWER
+
+
+def run_demo(settings: Settings, options: RunOptions, *, status: bool) -> RunReport:
+    """Run the daemon on its configured event loop until the demo ends or a signal
+    (SIGINT, SIGTERM) stops it; ``status``: the live line on stderr.
+
+    Raises:
+        WorldError: the simulated world cannot hold the demo.
+        DeviceError: a device failed to start.
+    """
+    return run_on_loop(_main(settings, options, status=status), settings.loop.event_loop)
 
 
 async def _main(settings: Settings, options: RunOptions, *, status: bool) -> RunReport:
@@ -112,6 +122,7 @@ async def _status_line(daemon: Daemon, interval_s: float) -> None:
         print("\r" + "  ".join(parts)[:100].ljust(100), end="", file=sys.stderr, flush=True)
 
 
-def _print_summary(summary: dict[str, Any]) -> None:
+def print_summary(summary: dict[str, Any]) -> None:
+    """The run's summary, a line per key."""
     for key, value in summary.items():
         print(f"{key:26s} {value}")

@@ -36,7 +36,6 @@ from laserturret.runtime.simulated import (
     SimulatedServoBus,
 )
 from laserturret.sim.person import Person, PersonTraits
-from laserturret.sim.relloc_scenario import user_position_error_m
 from laserturret.sim.scene import Scene, ServoMounting
 from laserturret.sim.scripts import SCRIPTS, Plan
 from laserturret.sim.world import World
@@ -50,6 +49,14 @@ PERSON_CLEARANCE_M = 1.0
 PERSON_REACH_M = 3.2
 #: Draws before giving up on a placement (a world too small for the plan).
 MAX_DRAWS = 10_000
+
+
+def user_position_error_m(true_pose: Pose4, estimate: Pose4) -> float:
+    """Horizontal distance between the true and the estimated user position in
+    ``base_frame`` (both poses of ``base_frame`` in ``human``): where the turret would
+    mark the user (thesis 4.2)."""
+    a, b = true_pose.inverse(), estimate.inverse()
+    return math.hypot(a.tx - b.tx, a.ty - b.ty)
 
 
 class WorldError(ValueError):
