@@ -5,23 +5,20 @@ world, every device role on its simulator whatever the config names, with the
 simulated person's lag and pointing noise from the flags: the person presses the
 bracelet's button, follows the infinity shape the turret draws, relloc solves off the
 loop, and the turret marks where it believes the person stands (thesis 4.2).
-Exit codes: 0 relloc accepted and the person marked; 2 bad flags or config; 3 no
-accepted estimate (or a device that failed to start).
+Exit codes: 0 relloc accepted and the person marked (or a clean stop); 2 bad flags or
+config; 3 no accepted estimate, or a device that failed to start.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
-from laserturret.cli import EXIT_NO_ANSWER, EXIT_OK, EXIT_USAGE
+from laserturret.cli import EXIT_USAGE
 from laserturret.cli._args import participant_problems
-from laserturret.cli.run import print_summary, run_demo
+from laserturret.cli.run import run_and_report
 from laserturret.config import Settings, load_settings
-from laserturret.errors import DeviceError
 from laserturret.runtime.daemon import RunOptions
-from laserturret.runtime.world import WorldError
 
 #: The roles the demo puts on their simulators.
 _ROLES = ("servos", "mobile_base", "imu", "laser")
@@ -58,18 +55,5 @@ def _demo(args: argparse.Namespace) -> int:
         print(f"laserturret: relloc demo: {'; '.join(problems)}", file=sys.stderr)
         return EXIT_USAGE
     settings = simulated_settings(load_settings(args.config), args.lag, args.noise_deg)
-    try:
-        report = run_demo(settings, RunOptions("relloc-mark", seed=args.seed),
-                          status=not args.json and sys.stderr.isatty())
-    except WorldError as err:
-        print(f"laserturret: relloc demo: {err}", file=sys.stderr)
-        return EXIT_USAGE
-    except DeviceError as err:
-        print(f"laserturret: relloc demo: a device failed to start: {err}", file=sys.stderr)
-        return EXIT_NO_ANSWER
-    summary = report.as_dict()
-    if args.json:
-        print(json.dumps(summary, allow_nan=False))
-    else:
-        print_summary(summary)
-    return EXIT_OK if report.success else EXIT_NO_ANSWER
+    return run_and_report(settings, RunOptions("relloc-mark", seed=args.seed),
+                          as_json=args.json, command="relloc demo")

@@ -49,31 +49,32 @@ def _run(args: argparse.Namespace) -> int:
     settings = load_settings(args.config)
     options = RunOptions(args.demo, args.seed, args.wall, args.shape, args.loops, args.repeat,
                          args.record, args.live)
+    return run_and_report(settings, options, as_json=args.json, command="run")
+
+
+def run_and_report(settings: Settings, options: RunOptions, *, as_json: bool,
+                   command: str) -> int:
+    """Run the daemon on its configured event loop until the demo ends or a signal
+    (SIGINT, SIGTERM) stops it, print its summary (``as_json``: one JSON object; else a
+    line per key, with the live status line on a terminal) and return the exit code:
+    0 success or a clean stop, 2 a world too small for the demo, 3 the demo failed or
+    a device did not start (``command`` names the command in the messages)."""
     try:
-        report = run_demo(settings, options, status=not args.json and sys.stderr.isatty())
+        report = run_on_loop(
+            _main(settings, options, status=not as_json and sys.stderr.isatty()),
+            settings.loop.event_loop)
     except WorldError as err:
-        print(f"laserturret: run: {err}", file=sys.stderr)
+        print(f"laserturret: {command}: {err}", file=sys.stderr)
         return EXIT_USAGE
     except DeviceError as err:
-        print(f"laserturret: run: a device failed to start: {err}", file=sys.stderr)
+        print(f"laserturret: {command}: a device failed to start: {err}", file=sys.stderr)
         return EXIT_NO_ANSWER
     summary = report.as_dict()
-    if args.json:
+    if as_json:
         print(json.dumps(summary, allow_nan=False))
     else:
-        print_summary(summary)
+        _print_summary(summary)
     return EXIT_OK if report.success or report.interrupted else EXIT_NO_ANSWER
-
-
-def run_demo(settings: Settings, options: RunOptions, *, status: bool) -> RunReport:
-    """Run the daemon on its configured event loop until the demo ends or a signal
-    (SIGINT, SIGTERM) stops it; ``status``: the live line on stderr.
-
-    Raises:
-        WorldError: the simulated world cannot hold the demo.
-        DeviceError: a device failed to start.
-    """
-    return run_on_loop(_main(settings, options, status=status), settings.loop.event_loop)
 
 
 async def _main(settings: Settings, options: RunOptions, *, status: bool) -> RunReport:
@@ -122,7 +123,6 @@ async def _status_line(daemon: Daemon, interval_s: float) -> None:
         print("\r" + "  ".join(parts)[:100].ljust(100), end="", file=sys.stderr, flush=True)
 
 
-def print_summary(summary: dict[str, Any]) -> None:
-    """The run's summary, a line per key."""
+def _print_summary(summary: dict[str, Any]) -> None:
     for key, value in summary.items():
         print(f"{key:26s} {value}")
