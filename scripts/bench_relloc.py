@@ -39,6 +39,7 @@ from laserturret.relloc.evaluate import (
     load_recording,
     stream_session,
     summarize,
+    summarize_streams,
     windows,
 )
 from laserturret.relloc.participant import ParticipantParams, SimulatedRun, simulate_run
@@ -163,17 +164,16 @@ def real(path: Path) -> list[dict[str, object]]:
                         "recording": path.name, "windows": s["windows"],
                         "accepted": s["accepted"], "ours": s["ours"], "baseline": s["baseline"],
                         "ours_sigma_coverage": s["sigma_coverage"]})
-        marks = [w for w in windows(rec, 5.0, 2.5)]
+        marks = windows(rec, 5.0, 2.5)
         streams = [stream_session(rec, model, SETTINGS, k, checkpoints=marks)
                    for k in range(len(rec.sessions))]
-        errors = [v for st in streams for v in st.checkpoint_errors_m if math.isfinite(v)]
-        upd = [m for st in streams for m in st.update_ms]
+        st = summarize_streams(streams)
         out.append({"condition": f"real recording, {name} rays, streaming (growing)",
                     "recording": path.name, "windows": len(marks),
-                    "usable": sum(u for st in streams for u in st.checkpoint_usable),
-                    "streaming": {"pos_median_m": round(float(np.median(errors)), 4),
-                                  "pos_p90_m": round(float(np.percentile(errors, 90)), 4),
-                                  "update_p90_ms": round(float(np.percentile(upd, 90)), 3)},
+                    "usable": st["usable_windows"],
+                    "streaming": {"pos_median_m": st["pos_median_m"],
+                                  "pos_p90_m": st["pos_p90_m"],
+                                  "update_p90_ms": st["update_p90_ms"]},
                     "first_usable_s": [st.first_usable_s for st in streams]})
     return out
 

@@ -16,18 +16,16 @@ import math
 import sys
 from typing import Any
 
-import numpy as np
-
 from laserturret.cli import EXIT_OK, EXIT_USAGE
 from laserturret.config import load_settings
 from laserturret.relloc.evaluate import (
     RecordingError,
-    StreamingSessionResult,
     WindowResult,
     evaluate_recording,
     load_recording,
     stream_session,
     summarize,
+    summarize_streams,
 )
 from laserturret.runtime.compose import build_pointing, build_solver_settings
 
@@ -104,7 +102,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         for k in range(len(rec.sessions))
     ]
     if args.json:
-        extra = {} if not args.streaming else {"streaming": _streaming_json(streams)}
+        extra = {} if not args.streaming else {"streaming": summarize_streams(streams)}
         print(json.dumps({"recording": args.recording, **summary, **extra,
                           "per_window": [_window_json(r) for r in results]}))
         return EXIT_OK
@@ -128,7 +126,7 @@ def _evaluate(args: argparse.Namespace) -> int:
         print(f"    ours: {100 * coverage:.0f} % of the errors (x, y) within one sigma "
               "(about 68 % if the sigmas are honest)")
     if args.streaming:
-        out = _streaming_json(streams)
+        out = summarize_streams(streams)
         for st in out["sessions"]:
             first = ("never" if st["first_usable_s"] is None else
                      f"after {st['first_usable_s']:.2f} s, "
@@ -142,27 +140,6 @@ def _evaluate(args: argparse.Namespace) -> int:
         print(f"streaming update median {_fmt(out['update_median_ms'])} ms, "
               f"p90 {_fmt(out['update_p90_ms'])} ms")
     return EXIT_OK
-
-
-def _streaming_json(streams: list[StreamingSessionResult]) -> dict[str, Any]:
-    def num(v: float) -> float | None:
-        return round(v, 4) if math.isfinite(v) else None
-
-    ms = [m for st in streams for m in st.update_ms]
-    errors = [v for st in streams for v in st.checkpoint_errors_m if math.isfinite(v)]
-    return {
-        "sessions": [{"session": st.session,
-                      "first_usable_s": None if st.first_usable_s is None
-                      else round(st.first_usable_s, 3),
-                      "first_usable_error_m": num(st.first_usable_error_m),
-                      "end_error_m": num(st.end_error_m), "end_usable": st.end_usable}
-                     for st in streams],
-        "pos_median_m": round(float(np.median(errors)), 4) if errors else None,
-        "pos_p90_m": round(float(np.percentile(errors, 90)), 4) if errors else None,
-        "usable_windows": sum(u for st in streams for u in st.checkpoint_usable),
-        "update_median_ms": round(float(np.median(ms)), 3) if ms else None,
-        "update_p90_ms": round(float(np.percentile(ms, 90)), 3) if ms else None,
-    }
 
 
 def _fmt(v: object) -> str:

@@ -20,6 +20,7 @@ import zipfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -178,13 +179,6 @@ def window_pairs(
     return buf.pairs()
 
 
-def person_error_m(pose: Pose4, head_xy: FloatArray) -> float:
-    """Horizontal distance (m) from where ``pose`` (of the robot frame in
-    ``human_footprint``) puts the person's origin to the head marker ``head_xy``."""
-    person = pose.inverse()
-    return math.hypot(person.tx - float(head_xy[0]), person.ty - float(head_xy[1]))
-
-
 def person_error_human_m(pose: Pose4, head_xy: FloatArray) -> tuple[float, float]:
     """Where ``pose`` puts the person minus the head marker, along the axes of
     ``human_footprint`` as ``pose`` orients them (m): to first order the error of the
@@ -194,6 +188,12 @@ def person_error_human_m(pose: Pose4, head_xy: FloatArray) -> tuple[float, float
     ex, ey = person.tx - float(head_xy[0]), person.ty - float(head_xy[1])
     c, s = math.cos(pose.yaw), math.sin(pose.yaw)
     return c * ex - s * ey, s * ex + c * ey
+
+
+def person_error_m(pose: Pose4, head_xy: FloatArray) -> float:
+    """Horizontal distance (m) from where ``pose`` (of the robot frame in
+    ``human_footprint``) puts the person's origin to the head marker ``head_xy``."""
+    return math.hypot(*person_error_human_m(pose, head_xy))
 
 
 @dataclass(frozen=True, slots=True)
@@ -222,10 +222,9 @@ def evaluate_window(
     ours = solve_relloc(pairs.origins, pairs.directions, pairs.dots, pairs.t_s,
                         settings=settings, fix_z_m=fix_z_m)
     base = solve_published(pairs.origins, pairs.directions, pairs.dots)
-    ours_err = math.nan if ours.pose is None else person_error_m(ours.pose, head_xy)
     ours_xy = (math.nan, math.nan) if ours.pose is None else person_error_human_m(ours.pose,
                                                                                   head_xy)
-    return WindowResult(window, len(pairs), ours, base, ours_err,
+    return WindowResult(window, len(pairs), ours, base, math.hypot(*ours_xy),
                         person_error_m(base.pose, head_xy), ours_xy)
 
 
@@ -372,3 +371,28 @@ def stream_session(
         session, None if first is None else first[0],
         math.nan if first is None else first[1], end_err,
         bool(last is not None and last.usable), ms, tuple(cp_err), tuple(cp_usable))
+
+
+def summarize_streams(streams: Sequence[StreamingSessionResult]) -> dict[str, Any]:
+    """The JSON-ready summary of streaming relloc: per session when the first usable
+    estimate came and its error, the error at the end; over every checkpoint the median
+    and 90th percentile of the position error and how many were usable; the warm
+    update times. No NaN: missing is None."""
+    def num(v: float) -> float | None:
+        return round(v, 4) if math.isfinite(v) else None
+
+    ms = [m for st in streams for m in st.update_ms]
+    errors = [v for st in streams for v in st.checkpoint_errors_m if math.isfinite(v)]
+    return {
+        "sessions": [{"session": st.session,
+                      "first_usable_s": None if st.first_usable_s is None
+                      else round(st.first_usable_s, 3),
+                      "first_usable_error_m": num(st.first_usable_error_m),
+                      "end_error_m": num(st.end_error_m), "end_usable": st.end_usable}
+                     for st in streams],
+        "pos_median_m": round(float(np.median(errors)), 4) if errors else None,
+        "pos_p90_m": round(float(np.percentile(errors, 90)), 4) if errors else None,
+        "usable_windows": sum(u for st in streams for u in st.checkpoint_usable),
+        "update_median_ms": round(float(np.median(ms)), 3) if ms else None,
+        "update_p90_ms": round(float(np.percentile(ms, 90)), 3) if ms else None,
+    }
