@@ -582,3 +582,37 @@ def test_a_lag_that_helps_one_half_only_is_not_kept(monkeypatch: pytest.MonkeyPa
     assert not solver_module._holds_on_halves(fit0, fit1, 0.01, 0.5)
     both = replace(fit1, angles=fit0.angles * 0.3)
     assert solver_module._holds_on_halves(fit0, both, 0.01, 0.5)
+
+
+# The prepared layout: one ray's frame by hand (streaming relloc) equals the array's.
+
+@settings(max_examples=200, deadline=None)
+@given(d=st.tuples(*(st.floats(-1.0, 1.0) for _ in range(3))).filter(
+    lambda v: math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2) > 1e-3))
+def test_one_rays_frame_is_the_prepared_arrays_and_orthonormal(
+    d: tuple[float, float, float],
+) -> None:
+    n = math.sqrt(d[0] ** 2 + d[1] ** 2 + d[2] ** 2)
+    unit = (d[0] / n, d[1] / n, d[2] / n)
+    pairs = solver_module.prepare_pairs([[0.0, 0.0, 1.6]], [d], [[1.0, 0.0, 0.0]], None)
+    frame = pairs.cols[6:15, 0]
+    assert frame[6:] == pytest.approx(unit, abs=1e-12)
+    assert frame[:6] == pytest.approx(solver_module.ray_frame(*unit), abs=1e-12)
+    basis = frame.reshape(3, 3)
+    assert basis @ basis.T == pytest.approx(np.eye(3), abs=1e-9)
+    # Right-handed (u1, u2, d), u1 horizontal unless the ray is near vertical.
+    assert float(np.linalg.det(basis)) == pytest.approx(1.0, abs=1e-9)
+    if abs(unit[2]) <= 0.999:
+        assert frame[2] == 0.0 and frame[5] >= 0.0
+
+
+def test_prepared_pairs_drop_bad_rows_sort_by_time_and_count() -> None:
+    o = [[0.0, 0.0, 1.6]] * 3
+    d = [[1.0, 0.0, -0.5], [0.0, 0.0, 0.0], [2.0, 0.0, -1.0]]
+    p = [[1.0, 0.0, 0.0], [2.0, 0.0, 0.0], [3.0, 0.0, 0.0]]
+    pairs = solver_module.prepare_pairs(o, d, p, [2.0, 1.0, 0.5])
+    assert len(pairs) == 2 and pairs.rejected == 1
+    assert pairs.t_s is not None and list(pairs.t_s) == [0.5, 2.0]
+    assert list(pairs.cols[3]) == [3.0, 1.0]  # the dots' x, in time order
+    with pytest.raises(RellocError, match="shape"):
+        solver_module.prepare_pairs([[0.0, 0.0]], d[:1], p[:1], None)

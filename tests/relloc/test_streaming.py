@@ -137,6 +137,14 @@ def test_a_straight_segment_has_no_flatness_the_infinity_shape_has() -> None:
     assert path_flatness(dots) == pytest.approx(0.41, abs=0.01)
 
 
+@pytest.mark.parametrize("seed", range(5))
+def test_flatness_is_the_ratio_of_the_dots_singular_values(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    dots = rng.normal(size=(50, 3)) * rng.uniform(0.1, 3.0, size=3) + rng.normal(size=3)
+    sv = np.linalg.svd(dots - dots.mean(axis=0), compute_uv=False)
+    assert path_flatness(dots) == pytest.approx(sv[1] / sv[0], rel=1e-9)
+
+
 def test_the_origin_height_is_carried_through_the_warm_updates() -> None:
     # A dot climbing and sinking (targets at several heights) and a person whose rays
     # start 0.2 m above the model's eyes: every estimate of the stream carries the

@@ -197,48 +197,124 @@ def _loss_weights(kind: str, z: FloatArray) -> tuple[FloatArray, FloatArray]:
     return np.log1p(z), 1.0 / (1.0 + z)
 
 
+#: Rows of :attr:`PreparedPairs.cols`: the ray origin, the dot, then the ray's
+#: orthonormal frame ``(u1, u2, d)`` (u1 horizontal to the left of the ray, u2 = d x u1
+#: upward, d the unit direction), three rows each.
+_ORIGIN_ROWS = slice(0, 3)
+_DOT_ROWS = slice(3, 6)
+_FRAME_ROWS = slice(6, 15)
+N_COLUMNS = 15
+
+
+def ray_frame(dx: float, dy: float, dz: float) -> tuple[float, ...]:
+    """``u1`` then ``u2`` (six floats) of the unit direction ``(dx, dy, dz)``, as
+    :func:`prepare_pairs` makes them (one pair, without numpy's per-call cost).
+
+    u1 is ``z x d`` normalised, or ``x x d`` for a near-vertical ray; u2 = d x u1.
+    """
+    if abs(dz) > 0.999:
+        ax, ay, az = 0.0, -dz, dy
+    else:
+        ax, ay, az = -dy, dx, 0.0
+    r = 1.0 / math.sqrt(ax * ax + ay * ay + az * az)
+    ax, ay, az = ax * r, ay * r, az * r
+    return ax, ay, az, dy * az - dz * ay, dz * ax - dx * az, dx * ay - dy * ax
+
+
+@dataclass(frozen=True, slots=True)
+class PreparedPairs:
+    """Validated pairs in the layout the solver works in.
+
+    ``cols`` is ``(15, N)``: the ray origins (``human_footprint``, metres), the dots
+    (``base_frame``, metres) and each ray's orthonormal frame ``(u1, u2, d)``, three
+    rows each (see :func:`ray_frame`); ``t_s`` the rays' times (seconds, not
+    decreasing) or None; ``rejected`` how many input rows were unusable. Streaming
+    relloc keeps its window in this layout, so an update prepares nothing.
+    """
+
+    cols: FloatArray
+    t_s: FloatArray | None
+    rejected: int = 0
+
+    def __len__(self) -> int:
+        return int(self.cols.shape[1])
+
+
+def prepare_pairs(
+    origins: ArrayLike, directions: ArrayLike, dots: ArrayLike, t_s: ArrayLike | None
+) -> PreparedPairs:
+    """Validate the pairs, drop unusable rows (non-finite, zero direction), sort them
+    by time and compute each ray's frame.
+
+    Raises:
+        RellocError: arrays of the wrong shape or length.
+    """
+    o = np.asarray(origins, dtype=np.float64)
+    d = np.asarray(directions, dtype=np.float64)
+    p = np.asarray(dots, dtype=np.float64)
+    for name, arr in (("origins", o), ("directions", d), ("dots", p)):
+        if arr.ndim != 2 or arr.shape[1] != 3:
+            raise RellocError(f"{name} must have shape (N, 3), got {arr.shape}")
+    if not (len(o) == len(d) == len(p)):
+        raise RellocError(f"origins, directions and dots differ in length: {len(o)}, {len(d)}, "
+                          f"{len(p)}")
+    t = None if t_s is None else np.asarray(t_s, dtype=np.float64).reshape(-1)
+    if t is not None and len(t) != len(o):
+        raise RellocError(f"t_s has {len(t)} entries for {len(o)} pairs")
+    dn = np.linalg.norm(d, axis=1)
+    ok = np.isfinite(o).all(1) & np.isfinite(d).all(1) & np.isfinite(p).all(1) & (dn > 1e-12)
+    if t is not None:
+        ok &= np.isfinite(t)
+    rejected = int(len(o) - ok.sum())
+    if rejected:
+        d = d[ok] / dn[ok, None]
+        o, p = o[ok], p[ok]
+        t = None if t is None else t[ok]
+    else:
+        d = d / dn[:, None]
+    if t is not None and len(t) > 1 and not bool((t[1:] >= t[:-1]).all()):
+        order = np.argsort(t, kind="stable")
+        o, d, p, t = o[order], d[order], p[order], t[order]
+    cols = np.empty((N_COLUMNS, len(o)))
+    cols[_ORIGIN_ROWS] = o.T
+    cols[_DOT_ROWS] = p.T
+    dx, dy, dz = d.T
+    vertical = np.abs(dz) > 0.999
+    # z x d = (-dy, dx, 0); for a vertical ray x x d = (0, -dz, dy).
+    u1 = np.stack((np.where(vertical, 0.0, -dy), np.where(vertical, -dz, dx),
+                   np.where(vertical, dy, 0.0)))
+    u1 /= np.sqrt((u1 * u1).sum(axis=0))
+    cols[6:9] = u1
+    cols[9:12] = np.cross(d, u1.T).T
+    cols[12:15] = d.T
+    return PreparedPairs(cols, t, rejected)
+
+
 class _Problem:
     """The prepared pairs and the cost, its gradient and Gauss-Newton matrix.
 
-    Arrays are kept as separate ``(N,)`` components: on a few hundred pairs numpy's
-    per-call overhead dominates, and 1-D ufuncs are the cheapest calls it has.
+    Arrays are ``(3, N)`` (one row per component): on a few hundred pairs numpy's
+    per-call overhead dominates, and a call on all three components at once costs
+    about what one on a single component does.
     """
 
     def __init__(
-        self,
-        origins: FloatArray,
-        directions: FloatArray,
-        dots: FloatArray,
-        t_s: FloatArray | None,
-        path: _Path | None,
-        loss: str,
-        scale_rad: float,
+        self, pairs: PreparedPairs, path: _Path | None, loss: str, scale_rad: float
     ) -> None:
-        self.o = origins
-        self.d = directions
-        self.dots = dots
-        self.t = t_s
+        cols = pairs.cols
+        self.O = cols[_ORIGIN_ROWS]
+        self.P = cols[_DOT_ROWS]
+        # The ray frames as (3 vectors u1, u2, d; 3 components; N).
+        self.B = cols[_FRAME_ROWS].reshape(3, 3, -1)
+        self.t = pairs.t_s
         self.path = path
         self.loss = loss
         self.scale2 = scale_rad * scale_rad
-        self.n = len(origins)
-        # A fixed orthonormal tangent basis of every ray direction: u1 horizontal (to
-        # the left of the ray), u2 = d x u1 upward, so raising a ray by the pitch offset
-        # is a rotation in the (d, u2) plane. A near-vertical ray takes any u1.
-        # Written out per component: np.cross costs more than the arithmetic here.
-        dx, dy, dz = (np.ascontiguousarray(directions[:, i]) for i in range(3))
-        vertical = np.abs(dz) > 0.999
-        # z x d = (-dy, dx, 0); for a vertical ray x x d = (0, -dz, dy).
-        ax = np.where(vertical, 0.0, -dy)
-        ay = np.where(vertical, -dz, dx)
-        az = np.where(vertical, dy, 0.0)
-        r = 1.0 / np.sqrt(ax * ax + ay * ay + az * az)
-        ax, ay, az = ax * r, ay * r, az * r
-        self._u1 = (ax, ay, az)
-        self._u2 = (dy * az - dz * ay, dz * ax - dx * az, dx * ay - dy * ax)
-        self._d = (dx, dy, dz)
-        self._o = tuple(np.ascontiguousarray(origins[:, i]) for i in range(3))
-        self._p = tuple(np.ascontiguousarray(dots[:, i]) for i in range(3))
+        self.n = len(pairs)
+        # (N, 3) views for the closed-form starts and the checks.
+        self.o = self.O.T
+        self.d = self.B[2].T
+        self.dots = self.P.T
         # Gaussian priors centred on 0, as weights in the units of the cost (see
         # _prior_weight): 0.5 * prior[j] * x[j]^2 is added per parameter.
         self.prior = np.zeros(_N_PARAMS)
@@ -247,53 +323,51 @@ class _Problem:
         """The priors' part of the cost at ``x``."""
         return 0.5 * float((self.prior * x * x).sum())
 
-    def _basis(
-        self, x: FloatArray
-    ) -> tuple[tuple[FloatArray, ...], tuple[FloatArray, ...], tuple[FloatArray, ...]]:
-        """``(u1, u2, d)`` of every ray raised by the pitch offset ``x[_PITCH]``."""
+    def _frames(self, x: FloatArray) -> FloatArray:
+        """``(u1, u2, d)`` ``(3, 3, N)`` of every ray raised by the pitch offset
+        ``x[_PITCH]``: a rotation in the (d, u2) plane."""
         delta = float(x[_PITCH])
         if delta == 0.0:
-            return self._u1, self._u2, self._d
+            return self.B
         c, s = math.cos(delta), math.sin(delta)
-        d = tuple(c * di + s * ui for di, ui in zip(self._d, self._u2, strict=True))
-        u2 = tuple(c * ui - s * di for di, ui in zip(self._d, self._u2, strict=True))
-        return self._u1, u2, d
+        rot = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+        # Per component k: rot @ B[:, k, :].
+        return np.asarray(np.matmul(rot, self.B.transpose(1, 0, 2)).transpose(1, 0, 2))
 
     def _components(
         self, x: FloatArray, lag_free: bool
-    ) -> tuple[tuple[FloatArray, ...], tuple[FloatArray, ...] | None, FloatArray, FloatArray,
-               FloatArray]:
-        """Dot and velocity components, and ``q`` = transformed dot minus origin."""
+    ) -> tuple[FloatArray, FloatArray | None, FloatArray]:
+        """Dots ``(3, N)``, their velocities (with the lag) and ``q`` ``(3, N)``, the
+        transformed dot minus the ray origin."""
         if self.path is None or self.t is None or (not lag_free and x[_LAG] == 0.0):
-            p: tuple[FloatArray, ...] = self._p
+            p = self.P
             v = None
         else:
             pa, va = self.path.at(self.t - float(x[_LAG]))
-            p = (pa[:, 0], pa[:, 1], pa[:, 2])
-            v = (va[:, 0], va[:, 1], va[:, 2])
+            p, v = pa.T, va.T
         c, s = math.cos(x[_YAW]), math.sin(x[_YAW])
-        ox, oy, oz = self._o
-        qx = c * p[0] - s * p[1] + (x[_TX] - ox)
-        qy = s * p[0] + c * p[1] + (x[_TY] - oy)
-        qz = p[2] + (x[_TZ] - x[_ORIGIN] - oz)
-        return p, v, qx, qy, qz
+        rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        q = rot @ p
+        q -= self.O
+        q += np.array([[x[_TX]], [x[_TY]], [x[_TZ] - x[_ORIGIN]]])
+        return p, v, q
+
+    def q_vectors(self, x: FloatArray) -> FloatArray:
+        """``(3, N)`` vectors from each ray origin to its transformed dot."""
+        return self._components(x, False)[2]
 
     def angles(self, x: FloatArray, lag_free: bool) -> FloatArray:
         """The per-pair angle (radians) between each ray and the ray to its dot."""
-        _, _, qx, qy, qz = self._components(x, lag_free)
-        (u1x, u1y, u1z), (u2x, u2y, u2z), (dx, dy, dz) = self._basis(x)
-        a = u1x * qx + u1y * qy + u1z * qz
-        b = u2x * qx + u2y * qy + u2z * qz
-        c = dx * qx + dy * qy + dz * qz
-        return np.asarray(np.arctan2(np.hypot(a, b), c))
+        q = self._components(x, lag_free)[2]
+        abc = np.einsum("ijn,jn->in", self._frames(x), q)
+        return np.asarray(np.arctan2(np.hypot(abc[0], abc[1]), abc[2]))
 
     def tangent_errors(self, x: FloatArray) -> tuple[FloatArray, FloatArray]:
         """The signed per-pair error ``(N,)`` across (``u1``, horizontal) and along
         (``u2``, upward) each ray: the unit vector to the dot in the ray's tangent plane."""
-        _, _, qx, qy, qz = self._components(x, x[_LAG] != 0.0)
-        (u1x, u1y, u1z), (u2x, u2y, u2z), _ = self._basis(x)
-        r = 1.0 / np.sqrt(qx * qx + qy * qy + qz * qz)
-        return ((u1x * qx + u1y * qy + u1z * qz) * r, (u2x * qx + u2y * qy + u2z * qz) * r)
+        q = self._components(x, x[_LAG] != 0.0)[2]
+        ab = (self._frames(x)[:2] * q).sum(axis=1) / np.sqrt((q * q).sum(axis=0))
+        return ab[0], ab[1]
 
     def cost(self, x: FloatArray, lag_free: bool) -> float:
         """Half the robust cost, ``scale^2 / 2 * sum rho((angle/scale)^2)``."""
@@ -310,68 +384,59 @@ class _Problem:
         the tangent-plane error ``(u1 . q/|q|, u2 . q/|q|)``, which is the angle to first
         order and, unlike the angle, smooth at zero.
         """
-        p, v, qx, qy, qz = self._components(x, _LAG in free)
-        (u1x, u1y, u1z), (u2x, u2y, u2z), (dx, dy, dz) = self._basis(x)
-        r = 1.0 / np.sqrt(qx * qx + qy * qy + qz * qz)
-        qhx, qhy, qhz = qx * r, qy * r, qz * r
-        a = u1x * qhx + u1y * qhy + u1z * qhz
-        b = u2x * qhx + u2y * qhy + u2z * qhz
-        c = dx * qhx + dy * qhy + dz * qhz
+        p, v, q = self._components(x, _LAG in free)
+        frames = self._frames(x)
+        r = 1.0 / np.sqrt(np.einsum("in,in->n", q, q))
+        qh = q * r
+        abc = np.einsum("ijn,jn->in", frames, qh)
+        a, b, c = abc
         sin = np.hypot(a, b)
         th = np.arctan2(sin, c)
-        k = np.where(sin > _TINY_SINE, th / np.maximum(sin, _TINY_SINE), 1.0)
+        # angle / sine, 1 where the tangent error has no direction.
+        k = np.divide(th, sin, out=np.ones(self.n), where=sin > _TINY_SINE)
         rho, w = _loss_weights(self.loss, th * th / self.scale2)
-        # d(a, b)/dq = (u - (u . q^) q^) / |q| for u = u1, u2.
-        jq = (
-            ((u1x - a * qhx) * r, (u1y - a * qhy) * r, (u1z - a * qhz) * r),
-            ((u2x - b * qhx) * r, (u2y - b * qhy) * r, (u2z - b * qhz) * r),
-        )
+        # d(a, b)/dq = (u - (u . q^) q^) / |q| for u = u1, u2: (2, 3, N).
+        jq = (frames[:2] - abc[:2, None, :] * qh) * r
         # w times the exact gradient of angle^2/2 in q: -(angle/sin)(d - cos q^)/|q|.
-        f = -(w * k * r)
-        gq = (f * (dx - c * qhx), f * (dy - c * qhy), f * (dz - c * qhz))
+        wk = w * k
+        gq = (frames[2] - c * qh) * -(wk * r)
+        # The gradient in q's components summed over the pairs (translations, origin).
+        gsum = gq.sum(axis=1)
         cy, sy = math.cos(x[_YAW]), math.sin(x[_YAW])
-        jac = np.empty((2 * self.n, len(free)))
+        jac = np.empty((len(free), 2, self.n))
         g = np.empty(len(free))
-        n = self.n
         for col, j in enumerate(free):
             if j == _YAW:
-                vx, vy = -sy * p[0] - cy * p[1], cy * p[0] - sy * p[1]
-                jac[:n, col] = jq[0][0] * vx + jq[0][1] * vy
-                jac[n:, col] = jq[1][0] * vx + jq[1][1] * vy
-                g[col] = float((gq[0] * vx + gq[1] * vy).sum())
+                # dq/dyaw = dRz/dyaw p (no z part).
+                dq = np.array([[-sy, -cy, 0.0], [cy, -sy, 0.0]]) @ p
+                jac[col] = np.einsum("ijn,jn->in", jq[:, :2], dq)
+                g[col] = float(np.einsum("in,in->", gq[:2], dq))
             elif j == _LAG:
                 assert v is not None
-                lx, ly = sy * v[1] - cy * v[0], -sy * v[0] - cy * v[1]
-                jac[:n, col] = jq[0][0] * lx + jq[0][1] * ly - jq[0][2] * v[2]
-                jac[n:, col] = jq[1][0] * lx + jq[1][1] * ly - jq[1][2] * v[2]
-                g[col] = float((gq[0] * lx + gq[1] * ly - gq[2] * v[2]).sum())
+                # dq/dlag = -Rz v: the dot is taken earlier along its path.
+                dq = np.array([[-cy, sy, 0.0], [-sy, -cy, 0.0], [0.0, 0.0, -1.0]]) @ v
+                jac[col] = np.einsum("ijn,jn->in", jq, dq)
+                g[col] = float(np.einsum("in,in->", gq, dq))
             elif j == _PITCH:
                 # Raising the ray turns (d, u2) in their plane: d(a, b)/d(delta) = (0, -c),
                 # and the angle changes by -b/sin per radian.
-                jac[:n, col] = 0.0
-                jac[n:, col] = -c
-                g[col] = float((-(w * k) * b).sum())
+                jac[col, 0] = 0.0
+                jac[col, 1] = -c
+                g[col] = -float(wk @ b)
             elif j == _ORIGIN:
                 # Raising the origins lowers q's z as lowering tz would.
-                jac[:n, col] = -jq[0][2]
-                jac[n:, col] = -jq[1][2]
-                g[col] = -float(gq[2].sum())
+                jac[col] = -jq[:, 2]
+                g[col] = -float(gsum[2])
             else:
-                jac[:n, col] = jq[0][j]
-                jac[n:, col] = jq[1][j]
-                g[col] = float(gq[j].sum())
-        w2 = np.concatenate((w, w))
-        h = (jac * w2[:, None]).T @ jac
+                jac[col] = jq[:, j]
+                g[col] = float(gsum[j])
+        flat = jac.reshape(len(free), -1)
+        h = (jac * w).reshape(len(free), -1) @ flat.T
         prior = self.prior[free]
         if prior.any():
             g += prior * x[free]
             h[np.diag_indices_from(h)] += prior
         return 0.5 * self.scale2 * float(rho.sum()) + self.prior_cost(x), g, h, th, w
-
-    def q_vectors(self, x: FloatArray) -> FloatArray:
-        """``(N, 3)`` vectors from each ray origin to its transformed dot."""
-        _, _, qx, qy, qz = self._components(x, False)
-        return np.column_stack((qx, qy, qz))
 
 
 @dataclass(frozen=True, slots=True)
@@ -415,28 +480,23 @@ def _levenberg_marquardt(
         x = x0.copy()
         cost, g, h, th, w = prob.linearize(x, free)
         if set_prior is not None:
-            before = prob.prior[free].copy()
+            before = prob.prior.tolist()
             set_prior(th, w)
-            added = prob.prior[free] - before
-            cost += 0.5 * float((added * x[free] ** 2).sum())
-            g = g + added * x[free]
-            h = h + np.diag(added)
+            for col, (j, now) in enumerate(zip(free, prob.prior[free].tolist(), strict=True)):
+                added = now - before[j]
+                if added:
+                    xj = float(x[j])
+                    cost += 0.5 * added * xj * xj
+                    g[col] += added * xj
+                    h[col, col] += added
         lam, done = _LAMBDA_START, 0
     it = 0
     while it < max_iterations:
         it += 1
-        diag = np.diag(h)
-        floor = 1e-12 * max(float(diag.max()), 1e-300)
-        try:
-            step = np.linalg.solve(h + lam * np.diag(np.maximum(diag, floor)), -g)
-        except np.linalg.LinAlgError:
+        step = _lm_step(h, g, lam)
+        if step is None:
             break
-        xn = x.copy()
-        xn[free] += step
-        if _LAG in free:
-            xn[_LAG] = min(max(xn[_LAG], lag_bounds[0]), lag_bounds[1])
-        if _PITCH in free:
-            xn[_PITCH] = min(max(xn[_PITCH], -pitch_max_rad), pitch_max_rad)
+        xn = _stepped(x, free, step, lag_bounds, pitch_max_rad)
         if last_trial_cost_only and it == max_iterations:
             th_n = prob.angles(xn, _LAG in free)
             rho_n, w_n = _loss_weights(prob.loss, th_n * th_n / prob.scale2)
@@ -445,7 +505,7 @@ def _levenberg_marquardt(
         else:
             trial = prob.linearize(xn, free)
         if trial[0] < cost:
-            moved = float(np.max(np.abs(xn - x)))
+            moved = float(np.abs(xn - x).max())
             drop = cost - trial[0]
             x = xn
             cost, g, h, th, w = trial
@@ -454,9 +514,35 @@ def _levenberg_marquardt(
                 break
         else:
             lam *= _LAMBDA_UP
-            if lam > _LAMBDA_MAX or float(np.max(np.abs(step))) < _STEP_TOL:
+            if lam > _LAMBDA_MAX or float(np.abs(step).max()) < _STEP_TOL:
                 break
     return _Fit(x, cost, g, h, th, w, free, done + it, lam)
+
+
+def _lm_step(h: FloatArray, g: FloatArray, lam: float) -> FloatArray | None:
+    """The Levenberg-Marquardt step (Marquardt's scaling by the diagonal), or None
+    when the damped matrix is singular."""
+    diag = np.diag(h)
+    floor = 1e-12 * max(float(diag.max()), 1e-300)
+    try:
+        return np.asarray(np.linalg.solve(h + lam * np.diag(np.maximum(diag, floor)), -g))
+    except np.linalg.LinAlgError:
+        return None
+
+
+def _stepped(
+    x: FloatArray, free: list[int], step: FloatArray, lag_bounds: tuple[float, float],
+    pitch_max_rad: float,
+) -> FloatArray:
+    """``x`` moved by ``step`` in the ``free`` parameters, the lag and the pitch offset
+    held within their ranges."""
+    xn = x.copy()
+    xn[free] += step
+    if _LAG in free:
+        xn[_LAG] = min(max(xn[_LAG], lag_bounds[0]), lag_bounds[1])
+    if _PITCH in free:
+        xn[_PITCH] = min(max(xn[_PITCH], -pitch_max_rad), pitch_max_rad)
+    return xn
 
 
 def _grid_starts(
@@ -502,62 +588,30 @@ def _grid_starts(
     return [np.array([t[k, 0], t[k, 1], t[k, 2], yaws[k], 0.0, 0.0, 0.0]) for k in chosen]
 
 
-def _clean(
-    origins: ArrayLike, directions: ArrayLike, dots: ArrayLike, t_s: ArrayLike | None
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray | None, int]:
-    """Validated float arrays without unusable rows, and how many rows were dropped."""
-    o = np.asarray(origins, dtype=np.float64)
-    d = np.asarray(directions, dtype=np.float64)
-    p = np.asarray(dots, dtype=np.float64)
-    for name, arr in (("origins", o), ("directions", d), ("dots", p)):
-        if arr.ndim != 2 or arr.shape[1] != 3:
-            raise RellocError(f"{name} must have shape (N, 3), got {arr.shape}")
-    if not (len(o) == len(d) == len(p)):
-        raise RellocError(f"origins, directions and dots differ in length: {len(o)}, {len(d)}, "
-                          f"{len(p)}")
-    t = None if t_s is None else np.asarray(t_s, dtype=np.float64).reshape(-1)
-    if t is not None and len(t) != len(o):
-        raise RellocError(f"t_s has {len(t)} entries for {len(o)} pairs")
-    dn = np.linalg.norm(d, axis=1)
-    ok = np.isfinite(o).all(1) & np.isfinite(d).all(1) & np.isfinite(p).all(1) & (dn > 1e-12)
-    if t is not None:
-        ok &= np.isfinite(t)
-    rejected = int(len(o) - ok.sum())
-    if rejected:
-        d = d[ok] / dn[ok, None]
-        o, p = o[ok], p[ok]
-        t = None if t is None else t[ok]
-    else:
-        d = d / dn[:, None]
-    if t is not None and len(t) > 1 and not bool((t[1:] >= t[:-1]).all()):
-        order = np.argsort(t, kind="stable")
-        o, d, p, t = o[order], d[order], p[order], t[order]
-    return o, d, p, t, rejected
-
-
 def _p95(v: FloatArray) -> float:
     """``np.percentile(v, 95)`` (linear interpolation) by partial sort: a fraction of
     the call overhead, which dominates on a few hundred values."""
     pos = 0.95 * (len(v) - 1)
     lo = int(pos)
     hi = min(lo + 1, len(v) - 1)
-    part = np.partition(v, (lo, hi))
+    part = v.copy()
+    part.partition((lo, hi))
     return float(part[lo] + (pos - lo) * (part[hi] - part[lo]))
 
 
 def _span_deg(q: FloatArray) -> float:
     """Angular extent of the fitted dots seen from the ray origins (degrees), from
-    ``q`` ``(N, 3)``, the vectors from each origin to its transformed dot.
+    ``q`` ``(3, N)``, the vectors from each origin to its transformed dot.
 
     Twice the 95th-percentile angle from the mean direction: robust to a few stray
     pairs, and equal to the full angle for a symmetric spread.
     """
-    u = q / np.linalg.norm(q, axis=1, keepdims=True)
-    mean = u.mean(axis=0)
-    norm = float(np.linalg.norm(mean))
-    if norm < 1e-9:
+    u = q / np.sqrt((q * q).sum(axis=0))
+    mean = u.sum(axis=1)
+    norm = math.sqrt(float(mean @ mean))
+    if norm < 1e-9 * u.shape[1]:
         return 180.0
-    ang = np.arccos(np.clip(u @ (mean / norm), -1.0, 1.0))
+    ang = np.arccos(np.minimum(np.maximum((mean / norm) @ u, -1.0), 1.0))
     return math.degrees(2.0 * _p95(ang))
 
 
@@ -598,14 +652,30 @@ def solve_relloc(
     Raises:
         RellocError: arrays of the wrong shape or length.
     """
-    cfg = settings
     start_ns = time.perf_counter_ns()
-    o, d, p, t, rejected = _clean(origins, directions, dots, t_s)
-    n = len(o)
+    return solve_prepared(prepare_pairs(origins, directions, dots, t_s), settings=settings,
+                          fix_z_m=fix_z_m, estimate_lag=estimate_lag, dot_path=dot_path,
+                          estimate_origin_height=estimate_origin_height, start_ns=start_ns)
+
+
+def solve_prepared(
+    pairs: PreparedPairs,
+    *,
+    settings: RellocConfig,
+    fix_z_m: float | None = None,
+    estimate_lag: bool = True,
+    dot_path: tuple[ArrayLike, ArrayLike] | None = None,
+    estimate_origin_height: bool = True,
+    start_ns: int | None = None,
+) -> RellocResult:
+    """:func:`solve_relloc` on pairs already prepared (:func:`prepare_pairs`);
+    ``start_ns`` (``perf_counter_ns``) is when the solve's time starts (default: now)."""
+    cfg = settings
+    start_ns = time.perf_counter_ns() if start_ns is None else start_ns
+    n, rejected, t = len(pairs), pairs.rejected, pairs.t_s
     if n < max(cfg.min_pairs, 5):
-        return RellocResult(None, math.nan, False, RellocReason.TOO_FEW_PAIRS, n, rejected, 0,
-                            0.0, math.nan, math.nan, math.nan, 0.0,
-                            (time.perf_counter_ns() - start_ns) / 1e6, 0)
+        return _too_few(n, rejected, start_ns)
+    p = pairs.cols[_DOT_ROWS].T
     lag_on = estimate_lag and t is not None and cfg.lag_max_s > cfg.lag_min_s
     path: _Path | None = None
     if lag_on and t is not None:
@@ -617,7 +687,7 @@ def solve_relloc(
             good = np.isfinite(pt) & np.isfinite(pp).all(1)
             path = _Path.build(pt[good], pp[good])
         lag_on = path is not None
-    prob = _Problem(o, d, p, t, path, cfg.loss, math.radians(cfg.loss_scale_deg))
+    prob = _Problem(pairs, path, cfg.loss, math.radians(cfg.loss_scale_deg))
     base_free = [_TX, _TY, _YAW] if fix_z_m is not None else [_TX, _TY, _TZ, _YAW]
     bounds = (cfg.lag_min_s, cfg.lag_max_s)
     # A vertical pointing offset and tz move the rays alike (up or down by about the
@@ -670,6 +740,12 @@ def solve_relloc(
     return _result(prob, best, cfg, rejected, iterations, start_ns)
 
 
+def _too_few(n: int, rejected: int, start_ns: int) -> RellocResult:
+    return RellocResult(None, math.nan, False, RellocReason.TOO_FEW_PAIRS, n, rejected, 0,
+                        0.0, math.nan, math.nan, math.nan, 0.0,
+                        (time.perf_counter_ns() - start_ns) / 1e6, 0)
+
+
 def _height_on(cfg: RellocConfig, fix_z_m: float | None, requested: bool) -> bool:
     """Whether the origins' height is fitted: asked for, tz held (with tz free a shift
     of the origins is a shift of tz) and a prior configured."""
@@ -718,21 +794,60 @@ def refine_relloc(
     Raises:
         RellocError: arrays of the wrong shape or length, or ``start`` has no pose.
     """
-    cfg = settings
     start_ns = time.perf_counter_ns()
     if start.pose is None:
         raise RellocError("refine_relloc needs a start with a pose")
-    o, d, p, t, rejected = _clean(origins, directions, dots, t_s)
-    n = len(o)
-    if n < max(cfg.min_pairs, 5):
-        return RellocResult(None, math.nan, False, RellocReason.TOO_FEW_PAIRS, n, rejected, 0,
-                            0.0, math.nan, math.nan, math.nan, 0.0,
-                            (time.perf_counter_ns() - start_ns) / 1e6, 0)
+    return refine_prepared(prepare_pairs(origins, directions, dots, t_s), start,
+                           settings=settings, fix_z_m=fix_z_m, max_iterations=max_iterations,
+                           reuse_correlation=reuse_correlation,
+                           estimate_origin_height=estimate_origin_height, start_ns=start_ns)
+
+
+def refine_prepared(
+    pairs: PreparedPairs,
+    start: RellocResult,
+    *,
+    settings: RellocConfig,
+    fix_z_m: float | None = None,
+    max_iterations: int = 2,
+    reuse_correlation: bool = False,
+    estimate_origin_height: bool = True,
+    start_ns: int | None = None,
+) -> RellocResult:
+    """:func:`refine_relloc` on pairs already prepared (:func:`prepare_pairs`): what
+    streaming relloc runs per update; ``start_ns`` as in :func:`solve_prepared`.
+
+    Raises:
+        RellocError: ``start`` has no pose.
+    """
+    cfg = settings
+    start_ns = time.perf_counter_ns() if start_ns is None else start_ns
+    if len(pairs) < max(cfg.min_pairs, 5):
+        return _too_few(len(pairs), pairs.rejected, start_ns)
+    prob, x0, free, pitch_max, set_prior = _warm_setup(pairs, start, cfg, fix_z_m,
+                                                       estimate_origin_height)
+    fit = _levenberg_marquardt(prob, x0, free, (cfg.lag_min_s, cfg.lag_max_s), max_iterations,
+                               pitch_max_rad=pitch_max, last_trial_cost_only=True,
+                               set_prior=set_prior)
+    return _result(prob, fit, cfg, pairs.rejected, fit.iterations, start_ns,
+                   start.correlation_pairs if reuse_correlation else None)
+
+
+def _warm_setup(
+    pairs: PreparedPairs, start: RellocResult, cfg: RellocConfig, fix_z_m: float | None,
+    estimate_origin_height: bool,
+) -> tuple[_Problem, FloatArray, list[int], float,
+           Callable[[FloatArray, FloatArray], None] | None]:
+    """The problem, start vector, free parameters, pitch bound and height prior of a
+    warm update from ``start`` (its lag kept)."""
+    if start.pose is None:
+        raise RellocError("refine_relloc needs a start with a pose")
+    t = pairs.t_s
     lag = start.lag_s
-    path = _Path.build(t, p) if lag != 0.0 and t is not None else None
+    path = _Path.build(t, pairs.cols[_DOT_ROWS].T) if lag != 0.0 and t is not None else None
     if path is None:
         lag = 0.0
-    prob = _Problem(o, d, p, t, path, cfg.loss, math.radians(cfg.loss_scale_deg))
+    prob = _Problem(pairs, path, cfg.loss, math.radians(cfg.loss_scale_deg))
     pose = start.pose
     z = pose.tz if fix_z_m is None else fix_z_m
     x0 = np.array([pose.tx, pose.ty, z, pose.yaw, lag, start.pitch_offset_rad, 0.0])
@@ -745,7 +860,7 @@ def refine_relloc(
     set_prior: Callable[[FloatArray, FloatArray], None] | None = None
     if _height_on(cfg, fix_z_m, estimate_origin_height):
         if math.isfinite(start.origin_height_m):
-            x0[_ORIGIN] = start.origin_height_m - float(o[:, 2].mean())
+            x0[_ORIGIN] = start.origin_height_m - float(prob.O[2].sum()) / prob.n
         free.append(_ORIGIN)
 
         def set_prior(th: FloatArray, w: FloatArray) -> None:
@@ -753,11 +868,7 @@ def refine_relloc(
             # weight a batch solve on this window would give.
             prob.prior[_ORIGIN] = _prior_weight(th, w, start.correlation_pairs, len(free),
                                                 cfg, cfg.origin_height_sigma_m)
-    fit = _levenberg_marquardt(prob, x0, free, (cfg.lag_min_s, cfg.lag_max_s), max_iterations,
-                               pitch_max_rad=pitch_max, last_trial_cost_only=True,
-                               set_prior=set_prior)
-    return _result(prob, fit, cfg, rejected, fit.iterations, start_ns,
-                   start.correlation_pairs if reuse_correlation else None)
+    return prob, x0, free, pitch_max, set_prior
 
 
 def _fit_lag(
@@ -782,7 +893,7 @@ def _correlation_time(prob: _Problem, fit: _Fit) -> float:
     ``1 + 2 sum rho_k`` over the lags before the autocorrelation first drops to zero
     (the initial positive sequence), averaged over the two tangent components, each
     weighted by the robust weights so glances do not count. The pairs are in time
-    order (see :func:`_clean`; without times, in the order given).
+    order (see :func:`prepare_pairs`; without times, in the order given).
     """
     a, b = prob.tangent_errors(fit.x)
     w = fit.weights
@@ -869,7 +980,8 @@ def _implausible(
 ) -> tuple[RellocReason, str] | None:
     """Why the fit cannot be physical, if it cannot: ``base_frame`` and
     ``human_footprint`` both stand on the floor, the person points within range, and
-    a lag or pitch offset pinned at its bound means the truth lies outside the range."""
+    a lag or pitch offset pinned at its bound means the truth lies outside the range.
+    ``q`` ``(3, N)``: the vectors from each ray origin to its transformed dot."""
     x = fit.x
     tz = float(x[_TZ])
     if abs(tz) > cfg.max_abs_tz_m:
@@ -877,8 +989,8 @@ def _implausible(
         return RellocReason.IMPLAUSIBLE_POSE, (
             f"tz {tz:.2f} m: the turret frame {abs(tz):.2f} m {where} "
             f"(at most {cfg.max_abs_tz_m} m)")
-    dots = q + prob.o
-    far = _p95(np.hypot(dots[:, 0], dots[:, 1]))
+    dots = q + prob.O
+    far = _p95(np.hypot(dots[0], dots[1]))
     if far > cfg.max_range_m:
         return RellocReason.IMPLAUSIBLE_POSE, (
             f"the fitted dots lie up to {far:.1f} m from the person "
@@ -902,12 +1014,18 @@ def _result(
 ) -> RellocResult:
     x = fit.x
     th = fit.angles
-    residual_deg = float(np.degrees(th.mean()))
+    residual_deg = math.degrees(float(th.sum()) / len(th))
     free = fit.free
     h = fit.h
     sig = {j: math.nan for j in (_TX, _TY, _YAW, _ORIGIN)}
     measured = math.nan
-    degenerate = not np.all(np.isfinite(h)) or np.linalg.cond(h) > _MAX_CONDITION
+    # h is symmetric (positive semi-definite): its eigenvalues give both the condition
+    # number and the inverse, in one LAPACK call.
+    degenerate = not bool(np.isfinite(h).all())
+    if not degenerate:
+        lam, vec = np.linalg.eigh(h)
+        mag = np.abs(lam)
+        degenerate = not float(mag.min()) * _MAX_CONDITION >= float(mag.max())
     if not degenerate:
         # The Gauss-Newton covariance s2 H^-1 counts every error component as
         # independent; the arm's errors are correlated over tau pairs, so there are
@@ -918,10 +1036,11 @@ def _result(
         tau = max(measured, 1.0 / cfg.lag_effective_fraction)
         dof = max(2.0 * float(w.sum()) / tau - len(free), 1.0)
         s2 = float((w * th * th).sum()) / tau / dof
-        cov = s2 * tau * np.linalg.inv(h)
+        # The diagonal of s2 tau H^-1 = s2 tau V diag(1/lam) V^T.
+        var = s2 * tau * ((vec * vec) @ (1.0 / lam))
         for j in sig:
             if j in free:
-                sig[j] = math.sqrt(max(float(cov[free.index(j), free.index(j)]), 0.0))
+                sig[j] = math.sqrt(max(float(var[free.index(j)]), 0.0))
         # What no number of pairs reduces: the rays meet where the person's shoulder
         # and posture put them, not exactly on the vertical through the eyes.
         for j in (_TX, _TY):
@@ -964,7 +1083,7 @@ def _result(
         pitch_offset_rad=float(x[_PITCH]),
         detail=detail,
         correlation_pairs=measured if math.isfinite(measured) else 1.0,
-        origin_height_m=float(prob.o[:, 2].mean() + x[_ORIGIN]),
+        origin_height_m=float(prob.O[2].sum()) / prob.n + float(x[_ORIGIN]),
         sigma_origin_height_m=sig[_ORIGIN],
     )
 

@@ -4,9 +4,11 @@ A caller pushes one pair at a time (a ray in ``human_footprint``, the dot in
 ``base_frame``, the ray's time in seconds) and gets the current estimate back. The
 first estimate is a full :func:`solve_relloc` once the window holds ``min_pairs``
 pairs (the yaw grid and the lag search: a few milliseconds, once); every later
-update is warm-started from the last estimate (:func:`refine_relloc`, a couple of
-Levenberg-Marquardt iterations on the current window, well under a millisecond;
-with tz held the height the rays start from is refined with the pose).
+update is warm-started from the last estimate (:func:`refine_prepared`: one
+Levenberg-Marquardt iteration on the current window; with tz held the height the
+rays start from is refined with the pose). The window is kept in the solver's own
+layout (:class:`PreparedPairs`: each ray's frame computed once, when it is pushed),
+so an update prepares nothing.
 The batch solve runs again when the warm fit fails the batch rules for
 ``resolve_after`` updates in a row (the person moved, or the start was wrong).
 
@@ -40,9 +42,12 @@ from laserturret.config.relloc import RellocConfig
 from laserturret.geometry.frames import Pose4
 from laserturret.relloc.pairing import Vec3Like
 from laserturret.relloc.solver import (
+    N_COLUMNS,
+    PreparedPairs,
     RellocResult,
-    refine_relloc,
-    solve_relloc,
+    ray_frame,
+    refine_prepared,
+    solve_prepared,
 )
 
 FloatArray = NDArray[np.float64]
@@ -78,8 +83,16 @@ def path_flatness(dots: FloatArray) -> float:
     """How far the dots ``(N, 3)`` spread in a second direction: the second singular
     value of the centred dots over the first (0 for a straight segment; the relloc
     infinity shape of listing B.6 gives 0.41, a triangle about 0.5)."""
-    sv = np.linalg.svd(dots - dots.mean(axis=0), compute_uv=False)
-    return float(sv[1] / sv[0]) if sv[0] > 0.0 else 0.0
+    return _flatness_of_rows(np.ascontiguousarray(np.asarray(dots, dtype=np.float64).T))
+
+
+def _flatness_of_rows(dots: FloatArray) -> float:
+    """:func:`path_flatness` of dots ``(3, N)``, from the eigenvalues of their 3x3
+    scatter matrix (the singular values squared): one small LAPACK call instead of
+    an SVD of every dot."""
+    centred = dots - (dots.sum(axis=1) / dots.shape[1])[:, None]
+    lam = np.linalg.eigvalsh(centred @ centred.T)
+    return math.sqrt(max(float(lam[1]), 0.0) / float(lam[2])) if lam[2] > 0.0 else 0.0
 
 
 class StreamingRelloc:
@@ -121,14 +134,15 @@ class StreamingRelloc:
         self._usable_residual_deg = usable_residual_deg
         self._usable_min_s = usable_min_s
         self._usable_min_flatness = usable_min_flatness
-        self._iterations = iterations
         # Every this many fitted updates the batch solve runs again (0: only on failure):
         # the warm fit keeps the lag of its start, a growing window's lag moves.
+        self._iterations = iterations
         self._refresh_every = refresh_every
         self._since_refresh = 0
         self._estimate_origin_height = estimate_origin_height
         self._t = np.zeros(capacity)
-        self._data = np.zeros((capacity, 9))
+        # The window in the solver's layout: one column per pair (PreparedPairs.cols).
+        self._cols = np.zeros((N_COLUMNS, capacity))
         self._start = 0
         self._end = 0
         self._last: RellocResult | None = None
@@ -160,13 +174,17 @@ class StreamingRelloc:
         pair is refused (a non-finite value, a zero direction, a time going back).
         """
         t0 = time.perf_counter_ns()
-        row = (float(origin[0]), float(origin[1]), float(origin[2]),
-               float(direction[0]), float(direction[1]), float(direction[2]),
-               float(dot[0]), float(dot[1]), float(dot[2]))
-        if not (math.isfinite(t_s) and all(math.isfinite(v) for v in row)) or (
-            row[3] * row[3] + row[4] * row[4] + row[5] * row[5] == 0.0
-        ) or (len(self) and t_s < self._t[self._end - 1]):
+        ox, oy, oz = float(origin[0]), float(origin[1]), float(origin[2])
+        dx, dy, dz = float(direction[0]), float(direction[1]), float(direction[2])
+        px, py, pz = float(dot[0]), float(dot[1]), float(dot[2])
+        norm = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if not (math.isfinite(t_s) and all(math.isfinite(v) for v in (ox, oy, oz, px, py, pz))
+                and math.isfinite(norm) and norm > 1e-12) or (
+            len(self) and t_s < self._t[self._end - 1]
+        ):
             return None
+        dx, dy, dz = dx / norm, dy / norm, dz / norm
+        row = (ox, oy, oz, px, py, pz, *ray_frame(dx, dy, dz), dx, dy, dz)
         self._pushed += 1
         if self._window_s is None and (self._pushed - 1) % self._keep_every:
             last = self._last
@@ -177,8 +195,8 @@ class StreamingRelloc:
         self._append(t_s, row)
         if len(self) < max(self._settings.min_pairs, 5):
             return None
-        t = self._t[self._start:self._end]
-        w = self._data[self._start:self._end]
+        pairs = PreparedPairs(self._cols[:, self._start:self._end],
+                              self._t[self._start:self._end])
         self._since_refresh += 1
         cold = self._last is None or self._last.pose is None or (
             self._refresh_every > 0 and self._since_refresh >= self._refresh_every)
@@ -188,18 +206,16 @@ class StreamingRelloc:
             fresh = self._since_tau >= CORRELATION_EVERY
             if fresh:
                 self._since_tau = 0
-            result = refine_relloc(w[:, :3], w[:, 3:6], w[:, 6:], t, self._last,
-                                   settings=self._settings, fix_z_m=self._fix_z_m,
-                                   max_iterations=self._iterations,
-                                   reuse_correlation=not fresh,
-                                   estimate_origin_height=self._estimate_origin_height)
+            result = refine_prepared(pairs, self._last, settings=self._settings,
+                                     fix_z_m=self._fix_z_m, max_iterations=self._iterations,
+                                     reuse_correlation=not fresh,
+                                     estimate_origin_height=self._estimate_origin_height)
             self._failures = 0 if result.accepted else self._failures + 1
             cold = self._failures >= RESOLVE_AFTER
         if cold:
             self._since_refresh = 0
-            result = solve_relloc(w[:, :3], w[:, 3:6], w[:, 6:], t, settings=self._settings,
-                                  fix_z_m=self._fix_z_m,
-                                  estimate_origin_height=self._estimate_origin_height)
+            result = solve_prepared(pairs, settings=self._settings, fix_z_m=self._fix_z_m,
+                                    estimate_origin_height=self._estimate_origin_height)
             self._failures = 0
         self._last = result
         self._last_usable = self._usable(result)
@@ -212,7 +228,7 @@ class StreamingRelloc:
         return (result.accepted and result.residual_deg < self._usable_residual_deg
                 and max(result.sigma_tx_m, result.sigma_ty_m) < self._usable_sigma_m
                 and float(t[-1] - t[0]) >= self._usable_min_s
-                and path_flatness(self._data[self._start:self._end, 6:])
+                and _flatness_of_rows(self._cols[3:6, self._start:self._end])
                 >= self._usable_min_flatness)
 
     def _append(self, t_s: float, row: tuple[float, ...]) -> None:
@@ -223,12 +239,12 @@ class StreamingRelloc:
         if self._end == cap:  # compact: move the live window to the front
             n = len(self)
             self._t[:n] = self._t[self._start:self._end]
-            self._data[:n] = self._data[self._start:self._end]
+            self._cols[:, :n] = self._cols[:, self._start:self._end]
             self._start, self._end = 0, n
             if n == cap:
                 self._start = 1
         self._t[self._end] = t_s
-        self._data[self._end] = row
+        self._cols[:, self._end] = row
         self._end += 1
         cutoff = t_s - self._window_s
         while self._t[self._start] < cutoff:
@@ -241,9 +257,9 @@ class StreamingRelloc:
         if self._end >= self._max_pairs:
             n = (self._end + 1) // 2
             self._t[:n] = self._t[:self._end:2].copy()
-            self._data[:n] = self._data[:self._end:2].copy()
+            self._cols[:, :n] = self._cols[:, :self._end:2].copy()
             self._end = n
             self._keep_every *= 2
         self._t[self._end] = t_s
-        self._data[self._end] = row
+        self._cols[:, self._end] = row
         self._end += 1
