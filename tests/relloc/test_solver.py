@@ -616,3 +616,14 @@ def test_prepared_pairs_drop_bad_rows_sort_by_time_and_count() -> None:
     assert list(pairs.cols[3]) == [3.0, 1.0]  # the dots' x, in time order
     with pytest.raises(RellocError, match="shape"):
         solver_module.prepare_pairs([[0.0, 0.0]], d[:1], p[:1], None)
+
+
+@pytest.mark.parametrize("seed", [0, 3])
+def test_a_kept_lag_leaves_the_heights_sigma_at_what_the_pairs_say(seed: int) -> None:
+    # Floor targets only: the pairs barely see the height, so its sigma is the prior's
+    # 0.1 m with a lag as without one (the prior's weight is taken from the lag fit).
+    trailer = solve_run(simulate_run(seed, params=ParticipantParams(lag_s=0.25)), fix_z_m=0.0)
+    still = solve_run(simulate_run(seed, params=ParticipantParams(lag_s=0.0)), fix_z_m=0.0)
+    assert trailer.lag_s > 0.15 and still.lag_s == 0.0
+    assert trailer.sigma_origin_height_m == pytest.approx(still.sigma_origin_height_m, rel=0.1)
+    assert 0.08 < trailer.sigma_origin_height_m <= SETTINGS.origin_height_sigma_m

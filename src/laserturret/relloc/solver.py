@@ -737,6 +737,17 @@ def solve_prepared(
                 min(cfg.lag_effective_fraction, 1.0 / _correlation_time(prob, lag_fit)))
         ):
             best = lag_fit
+            if _ORIGIN in best.free:
+                # The height's prior weight was taken from the fit without the lag,
+                # whose errors the unmodelled lag inflated: kept as it was, the prior
+                # would count that many times too much and the height's sigma would
+                # shrink below what the pairs say. Taken again from the lag fit.
+                prob.prior[_ORIGIN] = _prior_weight(
+                    best.angles, best.weights, _correlation_time(prob, best), len(best.free),
+                    cfg, cfg.origin_height_sigma_m)
+                best = _levenberg_marquardt(prob, best.x, best.free, bounds, cfg.max_iterations,
+                                            pitch_max_rad=pitch_max)
+                iterations += best.iterations
     return _result(prob, best, cfg, rejected, iterations, start_ns)
 
 
