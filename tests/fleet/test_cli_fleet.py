@@ -19,7 +19,15 @@ import zenoh
 from laserturret.cli import main
 from laserturret.devices.imu import LedPattern
 from laserturret.fleet import keys
-from laserturret.fleet.codec import CueAction, CueMessage, RayMessage, decode, encode
+from laserturret.fleet.codec import (
+    CueAction,
+    CueMessage,
+    IdScoreMessage,
+    RayMessage,
+    SelectMessage,
+    decode,
+    encode,
+)
 
 from .helpers import end_process, free_port
 
@@ -128,3 +136,59 @@ def test_the_bracelet_publishes_rays_and_presence_plays_cues_and_leaves_cleanly(
         cue.undeclare()
         sub.undeclare()
         presence.undeclare()
+
+
+def test_the_bracelet_chooses_the_robot_whose_scores_lead(
+        hub: tuple[int, zenoh.Session]) -> None:
+    # The person's side of identification runs on the bracelet's host: two robots
+    # present and scoring the person's rays (as their daemons do), the lower score by
+    # more than the margin is asked for, over Zenoh, and nobody else.
+    port, session = hub
+    selects: list[bytes] = []
+    lines: list[str] = []
+    sub = session.declare_subscriber(keys.select_key("dave"),
+                                     lambda s: selects.append(s.payload.to_bytes()))
+    tokens = [session.liveliness().declare_token(keys.robot_token(robot, None))
+              for robot in ("tb1", "tb2")]
+    scores = {robot: session.declare_publisher(keys.score_key(robot, "dave"))
+              for robot in ("tb1", "tb2")}
+    proc = subprocess.Popen([sys.executable, "-m", "laserturret", "--log-format", "json",
+                             "bracelet", "--person-id", "dave", "--connect",
+                             f"tcp/127.0.0.1:{port}", "--json"],
+                            env=dict(os.environ, PYTHONPATH=SRC), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT)
+    assert proc.stdout is not None
+    out = proc.stdout
+    reader = threading.Thread(target=lambda: lines.extend(
+        line.decode(errors="replace") for line in iter(out.readline, b"")))
+    reader.start()
+    try:
+        deadline = time.monotonic() + 60.0
+        seq = 0
+        while not selects:
+            assert time.monotonic() < deadline and proc.poll() is None, "nothing selected"
+            seq += 1
+            for robot, residual in (("tb1", 2.0), ("tb2", 6.0)):
+                scores[robot].put(encode(IdScoreMessage(
+                    seq, time.time_ns(), residual, 100, 5.0, 0.0, (1.0, 2.0, 0.0, 0.3), 0)))
+            time.sleep(0.1)
+        chosen = decode(selects[0])
+        assert isinstance(chosen, SelectMessage)
+        assert chosen.robot == "tb1"
+        assert chosen.residual_deg == pytest.approx(2.0)
+        assert chosen.margin_deg == pytest.approx(4.0)
+        os.kill(proc.pid, signal.SIGTERM)
+        proc.wait(30)
+        reader.join(30)
+        assert proc.returncode == 0
+        assert any('"robot selected"' in line and '"tb1"' in line for line in lines)
+        assert all(isinstance(m, SelectMessage) and m.robot == "tb1"
+                   for m in map(decode, selects))
+    finally:
+        end_process(proc)
+        reader.join(30)
+        for publisher in scores.values():
+            publisher.undeclare()
+        for token in tokens:
+            token.undeclare()
+        sub.undeclare()
