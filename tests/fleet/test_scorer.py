@@ -27,6 +27,7 @@ from laserturret.fleet.codec import (
     encode,
 )
 from laserturret.fleet.node import FleetNode
+from laserturret.geometry.frames import Pose4
 from laserturret.runtime.compose import build_devices, build_models
 from laserturret.runtime.robot import Robot
 
@@ -129,6 +130,36 @@ async def test_a_robot_draws_scores_is_chosen_refuses_another_and_is_released(
     finally:
         for sub in (s_sub, a_sub, b_sub):
             sub.undeclare()  # type: ignore[no-untyped-call]
+        select_alice.undeclare()
+        select_bob.undeclare()
+        bob.undeclare()  # type: ignore[no-untyped-call]
+
+
+async def test_a_new_owner_does_not_steer_through_the_last_persons_estimate(
+        hub: tuple[int, zenoh.Session], peer: zenoh.Session,
+        robot_on_fleet: tuple[Robot, FleetNode]) -> None:
+    # The estimate under the default person is the followed person's: it stays when
+    # they select the robot themselves, and goes when someone else becomes the owner
+    # (their rays would otherwise be read through alice's frame).
+    robot, node = robot_on_fleet
+    ident = node.identifier
+    assert ident is not None
+    bob = peer.liveliness().declare_token(keys.person_token("bob"))
+    select_alice = peer.declare_publisher(keys.select_key("alice"))
+    select_bob = peer.declare_publisher(keys.select_key("bob"))
+    try:
+        robot.frames.set_relloc(Pose4(2.0, 1.0, 0.0, 0.3), time.monotonic_ns())
+        select_alice.put(encode(SelectMessage(1, time.time_ns(), "tb1", 0.5, 2.0)))
+        await until(lambda: ident.owner == "alice")
+        assert robot.frames.odom_in_human is not None
+        select_alice.put(encode(SelectMessage(2, time.time_ns(), "")))
+        await until(lambda: ident.owner is None)
+        assert robot.frames.odom_in_human is not None  # nobody else followed yet
+        select_bob.put(encode(SelectMessage(1, time.time_ns(), "tb1", 0.5, 2.0)))
+        await until(lambda: ident.owner == "bob")
+        assert robot.frames.odom_in_human is None
+        assert node.imu is not None and node.imu.person == "bob"
+    finally:
         select_alice.undeclare()
         select_bob.undeclare()
         bob.undeclare()  # type: ignore[no-untyped-call]

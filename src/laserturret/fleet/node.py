@@ -49,6 +49,8 @@ class FleetNode:
         #: Identification (``[fleet] identify``): drawing, scoring, selections.
         self.identifier: RobotIdentifier | None = None
         self._selected: str | None = None
+        #: The robot joined (:meth:`join`): its estimate is cleared when the owner changes.
+        self._robot: Robot | None = None
         #: ROS 2 samples published (kept after :meth:`close`, for the summary).
         self.ros_published = 0
         #: Enrolled: only rays over a link authenticated as their person are used.
@@ -74,6 +76,13 @@ class FleetNode:
         if self.session is None:
             return
         if person is not None and self.imu is not None:
+            if person != self.imu.person and self._robot is not None:
+                # The estimate (and ray fix) under the default person came from the
+                # rays of the person followed until now: the new owner's rays would go
+                # through the last person's frame. Theirs comes from their own relloc.
+                self._robot.frames.clear_relloc()
+                _LOG.info("relloc estimate cleared: new owner", person=person,
+                          was=self.imu.person)
             self.imu.follow(person)  # the robot is theirs: their arm steers it now
         old = self._token
         self._token = self.session.liveliness().declare_token(
@@ -99,6 +108,7 @@ class FleetNode:
         the publisher, for the daemon to add as a robot observer."""
         if self.session is None:
             raise RuntimeError("FleetNode.join before open")
+        self._robot = robot
         token = keys.robot_token(self.config.robot_id, self.owner)
         self._token = self.session.liveliness().declare_token(token)
         _LOG.info("fleet joined", robot=self.config.robot_id, owner=self.owner)
