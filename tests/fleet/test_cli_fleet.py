@@ -82,6 +82,23 @@ def test_status_lists_robots_and_people_with_their_owners(
             token.undeclare()
 
 
+def _bracelet(person: str, port: int, lines: list[str]
+              ) -> tuple[subprocess.Popen[bytes], threading.Thread]:
+    """``laserturret bracelet`` for ``person`` on the hub at ``port``, its output (JSON
+    log lines, then the summary) read into ``lines`` by the returned thread."""
+    proc = subprocess.Popen([sys.executable, "-m", "laserturret", "--log-format", "json",
+                             "bracelet", "--person-id", person, "--connect",
+                             f"tcp/127.0.0.1:{port}", "--json"],
+                            env=dict(os.environ, PYTHONPATH=SRC), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT)
+    assert proc.stdout is not None
+    out = proc.stdout
+    reader = threading.Thread(target=lambda: lines.extend(
+        line.decode(errors="replace") for line in iter(out.readline, b"")))
+    reader.start()
+    return proc, reader
+
+
 def test_the_bracelet_publishes_rays_and_presence_plays_cues_and_leaves_cleanly(
         hub: tuple[int, zenoh.Session]) -> None:
     port, session = hub
@@ -93,16 +110,7 @@ def test_the_bracelet_publishes_rays_and_presence_plays_cues_and_leaves_cleanly(
     presence = session.liveliness().declare_subscriber(
         keys.person_token("carol"), lambda s: kinds.append(str(s.kind)), history=True)
     cue = session.declare_publisher(keys.cue_key("carol"))
-    proc = subprocess.Popen([sys.executable, "-m", "laserturret", "--log-format", "json",
-                             "bracelet", "--person-id", "carol", "--connect",
-                             f"tcp/127.0.0.1:{port}", "--json"],
-                            env=dict(os.environ, PYTHONPATH=SRC), stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT)
-    assert proc.stdout is not None
-    out = proc.stdout
-    reader = threading.Thread(target=lambda: lines.extend(
-        line.decode(errors="replace") for line in iter(out.readline, b"")))
-    reader.start()
+    proc, reader = _bracelet("carol", port, lines)
 
     def wait(cond: Callable[[], bool], what: str) -> None:
         deadline = time.monotonic() + 60.0
@@ -152,16 +160,7 @@ def test_the_bracelet_chooses_the_robot_whose_scores_lead(
               for robot in ("tb1", "tb2")]
     scores = {robot: session.declare_publisher(keys.score_key(robot, "dave"))
               for robot in ("tb1", "tb2")}
-    proc = subprocess.Popen([sys.executable, "-m", "laserturret", "--log-format", "json",
-                             "bracelet", "--person-id", "dave", "--connect",
-                             f"tcp/127.0.0.1:{port}", "--json"],
-                            env=dict(os.environ, PYTHONPATH=SRC), stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT)
-    assert proc.stdout is not None
-    out = proc.stdout
-    reader = threading.Thread(target=lambda: lines.extend(
-        line.decode(errors="replace") for line in iter(out.readline, b"")))
-    reader.start()
+    proc, reader = _bracelet("dave", port, lines)
     try:
         deadline = time.monotonic() + 60.0
         seq = 0

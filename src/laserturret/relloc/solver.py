@@ -806,8 +806,6 @@ def refine_relloc(
         RellocError: arrays of the wrong shape or length, or ``start`` has no pose.
     """
     start_ns = time.perf_counter_ns()
-    if start.pose is None:
-        raise RellocError("refine_relloc needs a start with a pose")
     return refine_prepared(prepare_pairs(origins, directions, dots, t_s), start,
                            settings=settings, fix_z_m=fix_z_m, max_iterations=max_iterations,
                            reuse_correlation=reuse_correlation,
@@ -833,6 +831,8 @@ def refine_prepared(
     """
     cfg = settings
     start_ns = time.perf_counter_ns() if start_ns is None else start_ns
+    if start.pose is None:
+        raise RellocError("refine_relloc needs a start with a pose")
     if len(pairs) < max(cfg.min_pairs, 5):
         return _too_few(len(pairs), pairs.rejected, start_ns)
     prob, x0, free, pitch_max, set_prior = _warm_setup(pairs, start, cfg, fix_z_m,
@@ -850,9 +850,8 @@ def _warm_setup(
 ) -> tuple[_Problem, FloatArray, list[int], float,
            Callable[[FloatArray, FloatArray], None] | None]:
     """The problem, start vector, free parameters, pitch bound and height prior of a
-    warm update from ``start`` (its lag kept)."""
-    if start.pose is None:
-        raise RellocError("refine_relloc needs a start with a pose")
+    warm update from ``start`` (its lag kept; ``start`` has a pose)."""
+    assert start.pose is not None
     t = pairs.t_s
     lag = start.lag_s
     path = _Path.build(t, pairs.cols[_DOT_ROWS].T) if lag != 0.0 and t is not None else None
