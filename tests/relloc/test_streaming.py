@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from laserturret.config.relloc import RellocConfig
+from laserturret.relloc import solver as solver_module
 from laserturret.relloc.participant import ParticipantParams, default_dot_path, simulate_run
 from laserturret.relloc.solver import RellocReason, refine_relloc, solve_relloc
 from laserturret.relloc.streaming import StreamingEstimate, StreamingRelloc, path_flatness
@@ -168,3 +169,36 @@ def test_the_origin_height_is_carried_through_the_warm_updates() -> None:
     assert last_on.result.origin_height_m == pytest.approx(model_h + 0.2, abs=0.05)
     assert last_off.result.origin_height_m == pytest.approx(model_h)
     assert math.isnan(last_off.result.sigma_origin_height_m)
+
+
+@pytest.mark.parametrize("window_s", [1.0, None])
+def test_the_window_is_the_pushed_pairs_prepared(window_s: float | None) -> None:
+    # The estimator keeps its window in the solver's layout, filled one pair at a time
+    # (each ray's frame computed when pushed); through compaction (sliding, a small
+    # capacity) and thinning (growing, a small max_pairs) it stays what prepare_pairs
+    # makes of the same pairs.
+    run = simulate_run(3, params=ParticipantParams(lag_s=0.0))
+    p = run.pairs
+    # min_pairs 50 (the default): a capacity of 128 compacts a 1 s window (50 pairs)
+    # often; max_pairs 100 thins a 5 s run twice.
+    sr = StreamingRelloc(SETTINGS, window_s=window_s, capacity=128, max_pairs=100)
+    kept: list[int] = []
+    for i in range(len(p)):
+        before = len(sr)
+        sr.push(float(p.t_s[i]), p.origins[i], 3.0 * p.directions[i], p.dots[i])
+        if window_s is None:
+            if len(sr) < before:  # thinned: every second pair kept
+                kept = kept[::2]
+            if len(sr) > len(kept):
+                kept.append(i)
+        else:
+            kept.append(i)
+            kept = [k for k in kept if p.t_s[k] >= p.t_s[i] - window_s][-128:]
+        assert len(sr) == len(kept)
+        if i % 17 == 0 or i == len(p) - 1:
+            want = solver_module.prepare_pairs(p.origins[kept], p.directions[kept],
+                                               p.dots[kept], p.t_s[kept])
+            got = sr.window
+            np.testing.assert_allclose(got.cols, want.cols, atol=1e-12)
+            assert got.t_s is not None and want.t_s is not None
+            np.testing.assert_array_equal(got.t_s, want.t_s)

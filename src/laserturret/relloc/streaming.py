@@ -156,6 +156,13 @@ class StreamingRelloc:
     def __len__(self) -> int:
         return self._end - self._start
 
+    @property
+    def window(self) -> PreparedPairs:
+        """The pairs the next update fits, in the solver's layout (views of the
+        estimator's arrays: valid until the next push)."""
+        return PreparedPairs(self._cols[:, self._start:self._end],
+                             self._t[self._start:self._end])
+
     def reset(self) -> None:
         """Forget the window and the estimate (a new session)."""
         self._start = self._end = 0
@@ -195,8 +202,7 @@ class StreamingRelloc:
         self._append(t_s, row)
         if len(self) < max(self._settings.min_pairs, 5):
             return None
-        pairs = PreparedPairs(self._cols[:, self._start:self._end],
-                              self._t[self._start:self._end])
+        pairs = self.window
         self._since_refresh += 1
         cold = self._last is None or self._last.pose is None or (
             self._refresh_every > 0 and self._since_refresh >= self._refresh_every)
