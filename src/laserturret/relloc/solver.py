@@ -493,10 +493,18 @@ def _levenberg_marquardt(
     it = 0
     while it < max_iterations:
         it += 1
-        step = _lm_step(h, g, lam)
-        if step is None:
+        diag = np.diag(h)
+        floor = 1e-12 * max(float(diag.max()), 1e-300)
+        try:
+            step = np.linalg.solve(h + lam * np.diag(np.maximum(diag, floor)), -g)
+        except np.linalg.LinAlgError:
             break
-        xn = _stepped(x, free, step, lag_bounds, pitch_max_rad)
+        xn = x.copy()
+        xn[free] += step
+        if _LAG in free:
+            xn[_LAG] = min(max(xn[_LAG], lag_bounds[0]), lag_bounds[1])
+        if _PITCH in free:
+            xn[_PITCH] = min(max(xn[_PITCH], -pitch_max_rad), pitch_max_rad)
         if last_trial_cost_only and it == max_iterations:
             th_n = prob.angles(xn, _LAG in free)
             rho_n, w_n = _loss_weights(prob.loss, th_n * th_n / prob.scale2)
@@ -517,32 +525,6 @@ def _levenberg_marquardt(
             if lam > _LAMBDA_MAX or float(np.abs(step).max()) < _STEP_TOL:
                 break
     return _Fit(x, cost, g, h, th, w, free, done + it, lam)
-
-
-def _lm_step(h: FloatArray, g: FloatArray, lam: float) -> FloatArray | None:
-    """The Levenberg-Marquardt step (Marquardt's scaling by the diagonal), or None
-    when the damped matrix is singular."""
-    diag = np.diag(h)
-    floor = 1e-12 * max(float(diag.max()), 1e-300)
-    try:
-        return np.asarray(np.linalg.solve(h + lam * np.diag(np.maximum(diag, floor)), -g))
-    except np.linalg.LinAlgError:
-        return None
-
-
-def _stepped(
-    x: FloatArray, free: list[int], step: FloatArray, lag_bounds: tuple[float, float],
-    pitch_max_rad: float,
-) -> FloatArray:
-    """``x`` moved by ``step`` in the ``free`` parameters, the lag and the pitch offset
-    held within their ranges."""
-    xn = x.copy()
-    xn[free] += step
-    if _LAG in free:
-        xn[_LAG] = min(max(xn[_LAG], lag_bounds[0]), lag_bounds[1])
-    if _PITCH in free:
-        xn[_PITCH] = min(max(xn[_PITCH], -pitch_max_rad), pitch_max_rad)
-    return xn
 
 
 def _grid_starts(
@@ -835,23 +817,6 @@ def refine_prepared(
         raise RellocError("refine_relloc needs a start with a pose")
     if len(pairs) < max(cfg.min_pairs, 5):
         return _too_few(len(pairs), pairs.rejected, start_ns)
-    prob, x0, free, pitch_max, set_prior = _warm_setup(pairs, start, cfg, fix_z_m,
-                                                       estimate_origin_height)
-    fit = _levenberg_marquardt(prob, x0, free, (cfg.lag_min_s, cfg.lag_max_s), max_iterations,
-                               pitch_max_rad=pitch_max, last_trial_cost_only=True,
-                               set_prior=set_prior)
-    return _result(prob, fit, cfg, pairs.rejected, fit.iterations, start_ns,
-                   start.correlation_pairs if reuse_correlation else None)
-
-
-def _warm_setup(
-    pairs: PreparedPairs, start: RellocResult, cfg: RellocConfig, fix_z_m: float | None,
-    estimate_origin_height: bool,
-) -> tuple[_Problem, FloatArray, list[int], float,
-           Callable[[FloatArray, FloatArray], None] | None]:
-    """The problem, start vector, free parameters, pitch bound and height prior of a
-    warm update from ``start`` (its lag kept; ``start`` has a pose)."""
-    assert start.pose is not None
     t = pairs.t_s
     lag = start.lag_s
     path = _Path.build(t, pairs.cols[_DOT_ROWS].T) if lag != 0.0 and t is not None else None
@@ -878,7 +843,11 @@ def _warm_setup(
             # weight a batch solve on this window would give.
             prob.prior[_ORIGIN] = _prior_weight(th, w, start.correlation_pairs, len(free),
                                                 cfg, cfg.origin_height_sigma_m)
-    return prob, x0, free, pitch_max, set_prior
+    fit = _levenberg_marquardt(prob, x0, free, (cfg.lag_min_s, cfg.lag_max_s), max_iterations,
+                               pitch_max_rad=pitch_max, last_trial_cost_only=True,
+                               set_prior=set_prior)
+    return _result(prob, fit, cfg, pairs.rejected, fit.iterations, start_ns,
+                   start.correlation_pairs if reuse_correlation else None)
 
 
 def _fit_lag(
