@@ -19,6 +19,8 @@ from laserturret.runtime.compose import build_daemon_turret, build_devices, buil
 from laserturret.runtime.daemon import Daemon, RunOptions
 from laserturret.runtime.world import (
     MIN_WALL_BAND_M,
+    PERSON_CLEARANCE_M,
+    PERSON_REACH_M,
     PERSON_WALL_CLEARANCE_M,
     WALL_MARGIN_M,
     WALL_SPAN_M,
@@ -81,6 +83,20 @@ def test_the_wall_person_stands_before_the_wall_and_means_places_within_reach(
         assert abs(float((q - np.asarray(t.wall.point)) @ n)) < 1e-9
         top = wall_reach_m(t.wall, t, float(q[1] - t.wall.point[1]))
         assert 0.3 * top - 1e-9 <= q[2] <= 0.7 * top + 1e-9
+
+
+@pytest.mark.parametrize("seed", range(1, 21))
+def test_the_person_can_point_at_every_point_of_the_path_they_mean(seed: int) -> None:
+    # As at a goal: within their reach (farther, the end's dwell never held still: seeds
+    # 4 and 6 of follow-trajectory waited for it for ever). A path that was not is drawn
+    # again; the rest of the seed's world (the goal, the person) stays the same.
+    daemon = Daemon(DEFAULT, RunOptions("follow-trajectory", seed=seed))
+    assert daemon.world is not None
+    plan, person = daemon.world.plan, daemon.world.scene.person_pose
+    for x, y in plan.path_world:
+        assert PERSON_CLEARANCE_M < math.dist((x, y), (person.tx, person.ty)) < PERSON_REACH_M
+    goal = Daemon(DEFAULT, RunOptions("go-to-goal", seed=seed)).world
+    assert goal is not None and goal.plan.goal_world == plan.path_world[0]
 
 
 def test_a_wall_the_turret_cannot_reach_leaves_no_room_for_the_plan() -> None:

@@ -49,6 +49,8 @@ PERSON_CLEARANCE_M = 1.0
 #: The person means places at most this far from their feet (m): farther, a few degrees
 #: of pointing error put the dot metres off (the floor is seen at a grazing angle).
 PERSON_REACH_M = 3.2
+#: The stream a path out of the person's reach is drawn again from (with the seed).
+PATH_STREAM = 1
 #: The person pointing at the wall stands at least this far in front of it (m).
 PERSON_WALL_CLEARANCE_M = 1.0
 #: The wall places lie within this of the wall's point, along the wall (m).
@@ -188,6 +190,9 @@ def build_world(settings: Settings, devices: Devices, demo: str, seed: int,
                               stands_before_wall)
     person_pose = Pose4(person_xy[0], person_xy[1], 0.0, float(rng.uniform(-math.pi, math.pi)))
 
+    def person_reaches(x: float, y: float) -> bool:
+        return PERSON_CLEARANCE_M < math.dist((x, y), person_xy) < PERSON_REACH_M
+
     def reachable_from_start(x: float, y: float) -> bool:
         p = base0.inverse().apply(np.array([x, y, 0.0]))
         return not isinstance(turret.solve(p), Unreachable)
@@ -203,14 +208,17 @@ def build_world(settings: Settings, devices: Devices, demo: str, seed: int,
             around = [(0.0, 0.0)] + [(margin * r * cx, margin * r * cy) for cx, cy in ring]
             reachable = all(not isinstance(turret.solve(base.inverse().apply(
                 np.array([x + dx, y + dy, 0.0]))), Unreachable) for dx, dy in around)
-            if (_free(floor, x, y) and reachable
-                    and math.dist((x, y), person_xy) > PERSON_CLEARANCE_M
-                    and math.dist((x, y), person_xy) < PERSON_REACH_M):
+            if _free(floor, x, y) and reachable and person_reaches(x, y):
                 return float(x), float(y)
         raise WorldError("the simulated world has no room for the goal")
 
     goal = place(part.goal_min_m, part.goal_max_m)
     path = _path(rng, goal, floor, reachable_from_start)
+    if not all(person_reaches(x, y) for x, y in path):
+        # A path the person could not point at (as a goal: within their reach): drawn
+        # again from a stream of its own, so the rest of the seed's world stays as it was.
+        path = _path(np.random.default_rng((seed, PATH_STREAM)), goal, floor,
+                     lambda x, y: reachable_from_start(x, y) and person_reaches(x, y))
     surface = (sim_wall if sim_wall is not None else
                turret.wall if wall and turret.wall is not None else FLOOR)
     points = (_wall_points(rng, surface, base0, turret) if surface is not FLOOR else
