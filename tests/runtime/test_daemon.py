@@ -89,8 +89,10 @@ async def test_go_to_goal_reaches_the_place_the_person_meant() -> None:
     # the person meant, whatever the relloc error was.
     assert d["base_stop_error_m"] <= 0.05
     assert d["goal_error_m"] < 0.2
-    # The dot marked the goal while the base drove, until the base covered it.
+    # The dot marked the goal while the base drove, until the base covered it; that dot
+    # came from the person's ray, so it kept no relloc live.
     assert d["beam_on_fraction"] >= 0.9
+    assert "relloc_live_pairs" not in d
     assert d["cues"] == ["ready", "button", "relloc_done", "confirmed", "done"]
     assert set(d["phases_s"]) == {"wait_button", "relloc", "wait_goal_point", "moving", "done"}
     assert_safe(report, daemon)

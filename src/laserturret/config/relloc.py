@@ -85,6 +85,11 @@ class RellocConfig(Section):
     trigger_residual_deg: float = Field(
         10.0, gt=0.0, description="the trigger's residual must stay below this")
     trigger_hold_s: float = Field(3.0, gt=0.0, description="... for this long (s)")
+    live_lead_m: float = Field(
+        0.0, ge=0.0, le=5.0, description="while the base drives (go-to-goal, follow-trajectory), "
+        "hold the dot this far ahead of the turret in base_frame instead of on the goal, and "
+        "keep the relloc estimate live on the rays of a person who follows it; 0: the dot "
+        "marks the goal (thesis)")
 
     @model_validator(mode="after")
     def _lag_range(self) -> RellocConfig:

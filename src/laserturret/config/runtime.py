@@ -74,6 +74,9 @@ class SimConfig(Section):
 
     participant: ParticipantConfig = ParticipantConfig()
     wall: SimWallConfig | None = None
+    follow_drive: bool = Field(
+        True, description="with [relloc] live_lead_m, the person follows the leading dot "
+        "while the base drives (false: rests the arm, as one who was not told to)")
 
 
 class RecordConfig(Section):

@@ -113,7 +113,7 @@ def build_relloc_plan(cfg: RellocConfig) -> RellocPlan:
         early_stop=cfg.early_stop, max_loops=cfg.max_loops, settle_s=cfg.settle_s,
         settle_m=cfg.settle_m, settle_deg=cfg.settle_deg, trigger=cfg.trigger,
         trigger_window_s=cfg.trigger_window_s, trigger_residual_deg=cfg.trigger_residual_deg,
-        trigger_hold_s=cfg.trigger_hold_s)
+        trigger_hold_s=cfg.trigger_hold_s, live_lead_m=cfg.live_lead_m)
 
 
 def build_pairing_buffer(cfg: RellocConfig) -> PairingBuffer:

@@ -373,5 +373,15 @@ class Daemon:
                 fig["goal_error_m"] = self.truth.goal_error_m(outcome)
         if outcome.path_odom:
             fig["path_points"] = len(outcome.path_odom)
+        live = outcome.live
+        if live is not None:
+            fig.update({"relloc_live_pairs": live.pairs, "relloc_live_updates": live.updates,
+                        "relloc_live_installed": live.installed})
+            if self.truth is not None:
+                # The estimate the drive left installed, against the same truth.
+                errors = self.truth.relloc_errors(
+                    None if live.estimate is None else live.estimate.result)
+                fig.update({f"relloc_live_{k.removeprefix('relloc_')}": v
+                            for k, v in errors.items()})
         fig.update(outcome.figures)
         return fig

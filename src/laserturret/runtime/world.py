@@ -236,7 +236,8 @@ def build_world(settings: Settings, devices: Devices, demo: str, seed: int,
         mounting=_mounting(settings.servos), mount=mount, person=person,
         person_pose=person_pose, surface=surface,
     )
-    plan = Plan(goal, path, points, press_to_relloc=settings.relloc.trigger == "button")
+    plan = Plan(goal, path, points, press_to_relloc=settings.relloc.trigger == "button",
+                follow_drive=settings.relloc.live_lead_m > 0.0 and settings.sim.follow_drive)
     return SimWorld(scene, plan, demo,
                     next_goal=lambda robot: place(part.goal_min_m, part.goal_max_m, robot,
                                                   NEXT_GOAL_MARGIN))

@@ -42,6 +42,9 @@ class Plan:
     press_to_relloc: bool = True
     """Press the button to start relloc; False: just start following the turret's
     pattern (``[relloc] trigger = "residual"``)."""
+    follow_drive: bool = False
+    """Follow the dot while the base drives (``[relloc] live_lead_m``: it leads the
+    robot); False: rest the arm once the goal is confirmed."""
 
 
 def _floor(scene: Scene, xy: tuple[float, float]) -> np.ndarray:
@@ -68,15 +71,24 @@ async def _point_until_confirmed(scene: Scene, xy: tuple[float, float]) -> None:
     await scene.hear(Cue.CONFIRMED)
 
 
-async def go_to_goal(scene: Scene, plan: Plan) -> None:
-    """Relloc, point at the goal until the beep, rest."""
-    await _relloc(scene, plan)
-    await _point_until_confirmed(scene, plan.goal_world)
+async def _while_driving(scene: Scene, plan: Plan) -> None:
+    """Follow the dot until the drive's end is heard (when told to), then rest."""
+    if plan.follow_drive:
+        scene.person.follow_dot()
+        await scene.hear(Cue.DONE, Cue.FAULT)
     scene.person.rest()
 
 
+async def go_to_goal(scene: Scene, plan: Plan) -> None:
+    """Relloc, point at the goal until the beep; rest (or follow the leading dot)."""
+    await _relloc(scene, plan)
+    await _point_until_confirmed(scene, plan.goal_world)
+    await _while_driving(scene, plan)
+
+
 async def follow_trajectory(scene: Scene, plan: Plan) -> None:
-    """Relloc, hold the start, drag the dot along the path, hold the end."""
+    """Relloc, hold the start, drag the dot along the path, hold the end; rest (or
+    follow the leading dot)."""
     await _relloc(scene, plan)
     path = plan.path_world
     await _point_until_confirmed(scene, path[0])
@@ -88,7 +100,7 @@ async def follow_trajectory(scene: Scene, plan: Plan) -> None:
             scene.person.point_at(_floor(scene, xy), keep_correction=True)
             await asyncio.sleep(STEP_S)
     await scene.hear(Cue.CONFIRMED)
-    scene.person.rest()
+    await _while_driving(scene, plan)
 
 
 async def relloc_mark(scene: Scene, plan: Plan) -> None:

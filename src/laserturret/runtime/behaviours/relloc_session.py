@@ -85,6 +85,7 @@ class RellocPlan:
     trigger_window_s: float
     trigger_residual_deg: float
     trigger_hold_s: float
+    live_lead_m: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -94,6 +95,8 @@ class RellocRun:
 
     result: RellocResult
     pairs: int
+    pair_set: PairSet
+    """The pairs the batch solve decided on (rays in ``human``, dots in ``base_frame``)."""
     loops: int
     stopped_early: bool
     usable_after_s: float | None
@@ -212,6 +215,18 @@ class StreamWorker:
         await asyncio.to_thread(self._executor.shutdown, True)
 
 
+async def collect_rays(robot: Robot, buffer: PairingBuffer) -> None:
+    """Push every ray of the bracelet into ``buffer`` (``human``; a ray that misses the
+    floor as a gap), until cancelled."""
+    pointing = robot.models.pointing
+    async for sample in robot.devices.imu.samples():
+        ray = pointing.ray(sample.q_world_sensor)
+        if isinstance(pointing.intersect(ray), Miss):
+            buffer.push_ray(sample.stamp_ns, None, None)
+        else:
+            buffer.push_ray(sample.stamp_ns, ray.origin, ray.direction)
+
+
 class _Session:
     """The collection shared by both triggers: the shape played from the tick, rays
     from the IMU, pairs as they form, the stream and its worker."""
@@ -278,13 +293,7 @@ class _Session:
         self.p_dots.append(p_base.copy())
 
     async def _collect(self) -> None:
-        pointing = self.robot.models.pointing
-        async for sample in self.robot.devices.imu.samples():
-            ray = pointing.ray(sample.q_world_sensor)
-            if isinstance(pointing.intersect(ray), Miss):
-                self.buffer.push_ray(sample.stamp_ns, None, None)
-            else:
-                self.buffer.push_ray(sample.stamp_ns, ray.origin, ray.direction)
+        await collect_rays(self.robot, self.buffer)
 
     def _pair(self) -> None:
         """Pair the rays that have a dot on both sides now, and stream them."""
@@ -344,7 +353,7 @@ class _Session:
         return pairs, result
 
 
-def _estimator(robot: Robot, window_s: float | None) -> StreamingRelloc:
+def estimator_of(robot: Robot, window_s: float | None) -> StreamingRelloc:
     """The daemon's estimator: usable within the batch acceptance's sigma (what the
     daemon accepted after one shape before it streamed), the batch solve again every
     :data:`REFRESH_EVERY` updates so the lag follows the growing window."""
@@ -384,7 +393,7 @@ async def relloc(robot: Robot, *, fixed: bool = False,
     early = plan.early_stop and not fixed
     loops = plan.max_loops if early else 1
     _reset_odometry(robot)
-    session = _Session(robot, _estimator(robot, None), loops)
+    session = _Session(robot, estimator_of(robot, None), loops)
     settle = Settle(plan.settle_s, plan.settle_m, plan.settle_deg)
     settled_after: list[float] = []
     started = time.monotonic()
@@ -408,7 +417,7 @@ async def relloc(robot: Robot, *, fixed: bool = False,
     pairs, result = await session.solve()
     _install(robot, pairs, result, person)
     robot.last_relloc_run = RellocRun(
-        result=result, pairs=len(pairs), loops=session.shapes_started,
+        result=result, pairs=len(pairs), pair_set=pairs, loops=session.shapes_started,
         stopped_early=bool(settled_after), usable_after_s=_round(session.usable_after_s),
         settled_after_s=_round(settled_after[0]) if settled_after else None,
         drawn_s=session.drawn_s(), duration_s=round(time.monotonic() - started, 3),
@@ -422,7 +431,7 @@ async def relloc_on_residual(robot: Robot, *, person: str = DEFAULT_PERSON) -> R
     Returns only then; the robot must stand still."""
     plan = robot.models.relloc_plan
     _reset_odometry(robot)
-    session = _Session(robot, _estimator(robot, plan.trigger_window_s), None)
+    session = _Session(robot, estimator_of(robot, plan.trigger_window_s), None)
     trigger = ResidualTrigger(plan.trigger_window_s, plan.trigger_residual_deg,
                               plan.trigger_hold_s)
     fired: list[float] = []
@@ -446,7 +455,8 @@ async def relloc_on_residual(robot: Robot, *, person: str = DEFAULT_PERSON) -> R
     pairs, result = await session.solve(since_ns=since_ns)
     _install(robot, pairs, result, person)
     robot.last_relloc_run = RellocRun(
-        result=result, pairs=len(pairs), loops=session.shapes_started, stopped_early=True,
+        result=result, pairs=len(pairs), pair_set=pairs, loops=session.shapes_started,
+        stopped_early=True,
         usable_after_s=_round(session.usable_after_s),
         settled_after_s=_round(session.since_first_s(fired[0])),
         drawn_s=session.drawn_s(), duration_s=round(time.monotonic() - started, 3),

@@ -12,10 +12,12 @@ from laserturret.devices.feedback import Cue
 from laserturret.log import get_logger
 from laserturret.relloc.solver import RellocResult
 from laserturret.runtime.behaviours import relloc_session
+from laserturret.runtime.behaviours.live_relloc import LiveRelloc, LiveReport, lead_target
 from laserturret.runtime.control import GoalResult
 from laserturret.runtime.demos.machine import StateMachine
 from laserturret.runtime.intent import IntentClaim
 from laserturret.runtime.robot import DemoAborted, Robot
+from laserturret.runtime.targets import Target
 from laserturret.runtime.tick import Tick
 
 S = TypeVar("S", bound=Enum)
@@ -33,6 +35,8 @@ class DemoOutcome:
     goal_odom: tuple[float, float] | None = None
     path_odom: list[tuple[float, float]] = field(default_factory=list)
     drive: GoalResult | None = None
+    live: LiveReport | None = None
+    """What the drive's live relloc did (``[relloc] live_lead_m``), or None."""
     figures: dict[str, Any] = field(default_factory=dict)
 
 
@@ -82,6 +86,32 @@ HANDOVER_M = 0.2
 MIN_DRIVE_BEAM_ON = 0.9
 #: A dot that follows the arm must be shown for at least this fraction of the ticks.
 MIN_FOLLOW_BEAM_ON = 0.8
+
+
+class DriveDot:
+    """The dot while the base drives: on ``goal`` (thesis 3.6.2), or with
+    ``[relloc] live_lead_m`` held ahead of the turret in ``base_frame`` while the
+    estimate is kept live on the rays of a person who follows it
+    (``behaviours.live_relloc``). The lead dot is not on the goal, so it is never handed
+    over to the base."""
+
+    def __init__(self, robot: Robot, beam: IntentClaim, goal: Target) -> None:
+        lead = robot.models.relloc_plan.live_lead_m
+        run = robot.last_relloc_run
+        self.live: LiveRelloc | None = None
+        if lead > 0.0 and run is not None and run.result.accepted:
+            beam.mark(lead_target(lead))
+            self.live = LiveRelloc(robot, run.pair_set)
+            self.live.start()
+        else:
+            beam.mark(goal)
+        self.watch = BeamWatch(robot, handover=None if self.live is not None else beam)
+        self.watch.start()
+
+    async def close(self, outcome: DemoOutcome) -> None:
+        """End the live relloc (if any) into ``outcome.live``."""
+        if self.live is not None:
+            outcome.live = await self.live.close()
 
 
 class BeamWatch:

@@ -14,8 +14,8 @@ from laserturret.runtime.behaviours.draw_path import draw_path
 from laserturret.runtime.behaviours.drive import follow_path
 from laserturret.runtime.behaviours.dwell import dwell
 from laserturret.runtime.demos.common import (
-    BeamWatch,
     DemoOutcome,
+    DriveDot,
     finish_drive,
     relloc_until_accepted,
 )
@@ -64,10 +64,11 @@ async def run(robot: Robot, machine: StateMachine[State]) -> DemoOutcome:
     outcome.path_odom = path
     outcome.goal_odom = path[-1]
     with robot.claim("follow-trajectory") as beam:
-        beam.mark(Target.at(Frame.ODOM, (path[-1][0], path[-1][1], 0.0)))
+        dot = DriveDot(robot, beam, Target.at(Frame.ODOM, (path[-1][0], path[-1][1], 0.0)))
         machine.go(State.FOLLOWING, points=len(path))
-        watch = BeamWatch(robot, handover=beam)
-        watch.start()
-        drive = await follow_path(robot, path)
+        try:
+            drive = await follow_path(robot, path)
+        finally:
+            await dot.close(outcome)
         return finish_drive(robot, machine, State.DONE, outcome, drive,
-                            "path end not reached in time", watch)
+                            "path end not reached in time", dot.watch)

@@ -9,8 +9,8 @@ from laserturret.devices.feedback import Cue
 from laserturret.runtime.behaviours.drive import drive_to
 from laserturret.runtime.behaviours.dwell import dwell
 from laserturret.runtime.demos.common import (
-    BeamWatch,
     DemoOutcome,
+    DriveDot,
     finish_drive,
     relloc_until_accepted,
 )
@@ -47,12 +47,14 @@ async def run(robot: Robot, machine: StateMachine[State]) -> DemoOutcome:
     robot.feedback.cue(Cue.CONFIRMED)
     gx, gy, _ = robot.frames.to_odom(pointed)
     outcome.goal_odom = (float(gx), float(gy))
-    # The goal is fixed in odom: the dot stays on it while the base drives (listing B.3).
+    # The goal is fixed in odom: the dot stays on it while the base drives (listing B.3),
+    # unless it leads the robot to keep the relloc live (DriveDot).
     with robot.claim("go-to-goal") as beam:
-        beam.mark(Target.at(Frame.ODOM, (float(gx), float(gy), 0.0)))
+        dot = DriveDot(robot, beam, Target.at(Frame.ODOM, (float(gx), float(gy), 0.0)))
         machine.go(State.MOVING, goal_odom=[round(float(gx), 3), round(float(gy), 3)])
-        watch = BeamWatch(robot, handover=beam)
-        watch.start()
-        drive = await drive_to(robot, outcome.goal_odom)
+        try:
+            drive = await drive_to(robot, outcome.goal_odom)
+        finally:
+            await dot.close(outcome)
         return finish_drive(robot, machine, State.DONE, outcome, drive,
-                            "goal not reached in time", watch)
+                            "goal not reached in time", dot.watch)
