@@ -95,8 +95,20 @@ def test_the_person_can_point_at_every_point_of_the_path_they_mean(seed: int) ->
     plan, person = daemon.world.plan, daemon.world.scene.person_pose
     for x, y in plan.path_world:
         assert PERSON_CLEARANCE_M < math.dist((x, y), (person.tx, person.ty)) < PERSON_REACH_M
-    goal = Daemon(DEFAULT, RunOptions("go-to-goal", seed=seed)).world
-    assert goal is not None and goal.plan.goal_world == plan.path_world[0]
+
+
+def test_a_path_drawn_again_leaves_the_rest_of_the_seeds_world_as_it_was() -> None:
+    # Seed 4's path ran 4.6 m from the person; drawn again, it is another path, and the
+    # person, their goal, places and traits are what they were before (2342d36).
+    world = Daemon(DEFAULT, RunOptions("follow-trajectory", seed=4)).world
+    assert world is not None
+    p, plan = world.scene.person_pose, world.plan
+    assert (p.tx, p.ty, p.yaw) == pytest.approx((4.905939329, 0.242821458, 2.992327454))
+    assert plan.goal_world == pytest.approx((1.841703924, 0.002617412))
+    assert plan.path_world[0] == plan.goal_world
+    assert plan.path_world[-1] != pytest.approx((0.315083763, -0.638741948))
+    assert plan.points_world[0] == pytest.approx((2.106456487, 1.193022780, 0.0))
+    assert world.scene.person.traits.bias_rad == pytest.approx((0.086681753, -0.026098780))
 
 
 def test_a_wall_the_turret_cannot_reach_leaves_no_room_for_the_plan() -> None:

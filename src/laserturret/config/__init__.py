@@ -18,7 +18,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, ClassVar, Literal
 
-from pydantic import BaseModel, Field, ValidationError
+from pydantic import BaseModel, Field, ValidationError, model_validator
 from pydantic_settings import (
     BaseSettings,
     PydanticBaseSettingsSource,
@@ -119,6 +119,13 @@ class Settings(BaseSettings):
 
     #: Whether ``LASERTURRET_*`` variables apply (not to a recorded config).
     environment: ClassVar[bool] = True
+
+    @model_validator(mode="after")
+    def _lead_in_range(self) -> Settings:
+        if self.relloc.live_lead_m > self.turret.max_range_m:
+            raise ValueError(f"relloc.live_lead_m ({self.relloc.live_lead_m} m) is beyond "
+                             f"turret.max_range_m ({self.turret.max_range_m} m)")
+        return self
 
     @classmethod
     def settings_customise_sources(

@@ -8,6 +8,9 @@ from pydantic import Field, model_validator
 
 from laserturret.config._model import Section
 
+#: The nearest a leading dot may be (m): the Kobuki's radius (0.176 m) and a margin.
+MIN_LIVE_LEAD_M = 0.3
+
 
 class RellocConfig(Section):
     """Relloc acceptance, pairing and solver settings (see ``docs/relloc.md``)."""
@@ -95,4 +98,7 @@ class RellocConfig(Section):
     def _lag_range(self) -> RellocConfig:
         if self.lag_min_s > self.lag_max_s:
             raise ValueError("lag_min_s must not exceed lag_max_s")
+        if 0.0 < self.live_lead_m < MIN_LIVE_LEAD_M:
+            raise ValueError(f"live_lead_m must be 0 (off) or at least {MIN_LIVE_LEAD_M} m: "
+                             "nearer, the dot is under the robot, out of the person's sight")
         return self

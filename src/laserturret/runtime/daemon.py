@@ -378,9 +378,10 @@ class Daemon:
             fig.update({"relloc_live_pairs": live.pairs, "relloc_live_updates": live.updates,
                         "relloc_live_installed": live.installed})
             if self.truth is not None:
-                # The estimate the drive left installed, against the same truth.
+                # The estimate the drive left installed (the relloc's if none of its own
+                # was), against the same truth.
                 errors = self.truth.relloc_errors(
-                    None if live.estimate is None else live.estimate.result)
+                    r if live.estimate is None else live.estimate.result)
                 fig.update({f"relloc_live_{k.removeprefix('relloc_')}": v
                             for k, v in errors.items()})
         fig.update(outcome.figures)

@@ -125,8 +125,9 @@ class FrameTree:
 
     def set_relloc(self, base_in_human: Pose4, stamp_ns: int,
                    person: str = DEFAULT_PERSON, ray_fix: RayFix | None = None) -> None:
-        """An accepted estimate of ``person``, taken while the robot stood at the ``odom``
-        origin, and what it learned of their rays (``ray_fix``: their later rays are
+        """An accepted estimate of ``person``: ``base_frame`` where the robot stood at the
+        ``odom`` origin (the relloc frame, whether or not the robot has moved since), and
+        what it learned of their rays (``ray_fix``: their later rays are
         changed by it while the estimate holds; None: used as they come)."""
         self._relloc[person] = (base_in_human @ self.mount.inverse(), stamp_ns)
         if ray_fix is None:

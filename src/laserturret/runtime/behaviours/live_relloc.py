@@ -9,8 +9,10 @@ rays. :class:`LiveRelloc` pairs each ray with the dot at its time, expressed in 
 ``mount`` in it), streams them after the pairs of the accepted relloc into a growing
 window (:class:`~laserturret.relloc.streaming.StreamingRelloc`, the estimator of
 :mod:`.relloc_session`, on a worker thread), and installs each *usable* estimate of a
-live pair in the frame tree, as an accepted relloc would be. An estimate that is not
-usable (a person who stopped following: the residual rises) is shown, never installed.
+live pair in the frame tree, as an accepted relloc would be (with its own ray fix when
+``[relloc] correct_rays`` is on), while the person's estimate holds (not over one that
+expired). An estimate that is not usable is recorded, not installed: a person who
+stopped following makes the residual rise within a second or two.
 
 Only this phase feeds it: a dot placed from the person's ray through the estimate (the
 dot following the arm, a goal marked from a ray, the goal held in ``odom``) only agrees
@@ -30,6 +32,7 @@ from numpy.typing import NDArray
 from laserturret.geometry.frames import Pose4
 from laserturret.log import get_logger
 from laserturret.relloc.pairing import NS_PER_S, PairingBuffer, PairSet
+from laserturret.relloc.ray_fix import RayFix
 from laserturret.relloc.streaming import StreamingEstimate
 from laserturret.runtime.behaviours.relloc_session import (
     StreamWorker,
@@ -83,6 +86,8 @@ class LiveRelloc:
         self.robot = robot
         self.person = person
         self._seed_end_s = float(seed.t_s[-1]) if len(seed) else -np.inf
+        # The height the model starts the rays at (the fix's origin shift is from it).
+        self._origin_z_m = float(np.mean(seed.origins[:, 2])) if len(seed) else 0.0
         self.buffer = PairingBuffer(BUFFER_PAIRS, max_gap_s=2.5 / robot.models.rate_hz)
         self.worker = StreamWorker(estimator_of(robot, None), self._on_estimate)
         self.worker.push(seed)
@@ -119,29 +124,41 @@ class LiveRelloc:
         robot = self.robot
         if estimate.t_s <= self._seed_end_s:
             return  # the relloc's own pairs, already decided on
-        self.updates += estimate.fitted
+        if estimate.fitted:
+            self.updates += 1
         robot.relloc_estimate = estimate
         now_ns = robot.clock_ns()
         for observer in robot.estimate_listeners:
             observer(estimate, now_ns)
-        if estimate.fitted and estimate.usable and estimate.pose is not None:
-            frames = robot.frames
-            frames.set_relloc(estimate.pose, now_ns, person=self.person,
-                              ray_fix=frames.ray_fix_of(self.person))
+        frames = robot.frames
+        if (estimate.fitted and estimate.usable and estimate.pose is not None
+                and frames.estimate_stamp_ns_of(self.person) is not None):
+            # As an accepted relloc: with its own ray fix (the streaming fit's pitch
+            # offset and origin height), and never over an estimate that expired.
+            fix = (RayFix.of(estimate.result, self._origin_z_m)
+                   if robot.models.solver.correct_rays else None)
+            frames.set_relloc(estimate.pose, now_ns, person=self.person, ray_fix=fix)
             self.installed += 1
             self.last = estimate
 
     async def close(self) -> LiveReport:
-        """Stop collecting; what the phase did."""
+        """Stop collecting; what the phase did. A failure of the stream (the worker or
+        the ray collector) is logged, never raised: the drive's outcome stands."""
         robot = self.robot
         if self._remove is not None:
             self._remove()
         robot.remove_dot_listener(self._on_dot)
-        if self._collector is not None:
-            self._collector.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await self._collector
-        await self.worker.close()
+        try:
+            if self._collector is not None:
+                self._collector.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await self._collector
+        except Exception as err:  # reported, the drive goes on
+            _LOG.error("live relloc rays failed", error=repr(err))
+        try:
+            await self.worker.close()
+        except Exception as err:  # reported, the drive goes on
+            _LOG.error("live relloc stream failed", error=repr(err))
         report = LiveReport(self.pairs, self.updates, self.installed, self.last)
         _LOG.info("live relloc", pairs=report.pairs, installed=report.installed)
         return report

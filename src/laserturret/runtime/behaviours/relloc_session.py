@@ -208,11 +208,14 @@ class StreamWorker:
         return out
 
     async def close(self) -> None:
-        """Stop; the thread finishes the batch it has and ends."""
+        """Stop; the thread finishes the batch it has and ends (also when the stream
+        failed: its error is raised here, after the thread ended)."""
         self._task.cancel()
-        with contextlib.suppress(asyncio.CancelledError):
-            await self._task
-        await asyncio.to_thread(self._executor.shutdown, True)
+        try:
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._task
+        finally:
+            await asyncio.to_thread(self._executor.shutdown, True)
 
 
 async def collect_rays(robot: Robot, buffer: PairingBuffer) -> None:

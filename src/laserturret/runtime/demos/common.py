@@ -95,23 +95,32 @@ class DriveDot:
     (``behaviours.live_relloc``). The lead dot is not on the goal, so it is never handed
     over to the base."""
 
-    def __init__(self, robot: Robot, beam: IntentClaim, goal: Target) -> None:
+    def __init__(self, robot: Robot, beam: IntentClaim, goal: Target,
+                 outcome: DemoOutcome) -> None:
+        self._robot, self._beam, self._goal, self._outcome = robot, beam, goal, outcome
+        self.live: LiveRelloc | None = None
+        self.watch = BeamWatch(robot)
+
+    async def __aenter__(self) -> DriveDot:
+        """Mark the goal (or lead, and start the live relloc) and watch the beam."""
+        robot, beam = self._robot, self._beam
         lead = robot.models.relloc_plan.live_lead_m
         run = robot.last_relloc_run
-        self.live: LiveRelloc | None = None
         if lead > 0.0 and run is not None and run.result.accepted:
             beam.mark(lead_target(lead))
             self.live = LiveRelloc(robot, run.pair_set)
             self.live.start()
         else:
-            beam.mark(goal)
-        self.watch = BeamWatch(robot, handover=None if self.live is not None else beam)
+            beam.mark(self._goal)
+            self.watch.handover = beam
         self.watch.start()
+        return self
 
-    async def close(self, outcome: DemoOutcome) -> None:
-        """End the live relloc (if any) into ``outcome.live``."""
+    async def __aexit__(self, *exc: object) -> None:
+        """Stop watching; end the live relloc (if any) into ``outcome.live``."""
+        self.watch.stop()
         if self.live is not None:
-            outcome.live = await self.live.close()
+            self._outcome.live = await self.live.close()
 
 
 class BeamWatch:
@@ -159,7 +168,7 @@ class BeamWatch:
 
 def finish_drive(robot: Robot, machine: StateMachine[S], done: S, outcome: DemoOutcome,
                  drive: GoalResult, missed: str, watch: BeamWatch) -> DemoOutcome:
-    """After the base's drive: the dot off (the watch's hand-over claim released), the
+    """After the base's drive: the dot off (the watch's hand-over claim, if any, released), the
     outcome (``missed`` says why it failed; a goal the dot did not mark for
     :data:`MIN_DRIVE_BEAM_ON` of the drive fails too), the ``done`` state and its cue."""
     watch.stop()
@@ -167,12 +176,14 @@ def finish_drive(robot: Robot, machine: StateMachine[S], done: S, outcome: DemoO
     if watch.handover is not None:
         watch.handover.release()
     fraction = watch.fraction
-    # The beam's job while the base drives: marking the goal (up to the hand-over).
+    # The beam's job while the base drives: marking the goal (up to the hand-over), or
+    # leading the robot.
     outcome.figures["beam_on_fraction"] = fraction
     marked = fraction is not None and fraction >= MIN_DRIVE_BEAM_ON
     outcome.success = drive.reached and marked
+    shown = "marked the goal" if watch.handover is not None else "led the robot"
     outcome.reason = ("" if outcome.success else missed if not drive.reached else
-                      f"the dot marked the goal for {fraction} of the drive "
+                      f"the dot {shown} for {fraction} of the drive "
                       f"(below {MIN_DRIVE_BEAM_ON})")
     machine.go(done, reached=drive.reached)
     robot.feedback.cue(Cue.DONE if outcome.success else Cue.FAULT)

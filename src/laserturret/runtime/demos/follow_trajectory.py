@@ -64,11 +64,9 @@ async def run(robot: Robot, machine: StateMachine[State]) -> DemoOutcome:
     outcome.path_odom = path
     outcome.goal_odom = path[-1]
     with robot.claim("follow-trajectory") as beam:
-        dot = DriveDot(robot, beam, Target.at(Frame.ODOM, (path[-1][0], path[-1][1], 0.0)))
-        machine.go(State.FOLLOWING, points=len(path))
-        try:
+        path_end = Target.at(Frame.ODOM, (path[-1][0], path[-1][1], 0.0))
+        async with DriveDot(robot, beam, path_end, outcome) as dot:
+            machine.go(State.FOLLOWING, points=len(path))
             drive = await follow_path(robot, path)
-        finally:
-            await dot.close(outcome)
         return finish_drive(robot, machine, State.DONE, outcome, drive,
                             "path end not reached in time", dot.watch)

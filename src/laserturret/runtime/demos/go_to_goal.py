@@ -50,11 +50,9 @@ async def run(robot: Robot, machine: StateMachine[State]) -> DemoOutcome:
     # The goal is fixed in odom: the dot stays on it while the base drives (listing B.3),
     # unless it leads the robot to keep the relloc live (DriveDot).
     with robot.claim("go-to-goal") as beam:
-        dot = DriveDot(robot, beam, Target.at(Frame.ODOM, (float(gx), float(gy), 0.0)))
-        machine.go(State.MOVING, goal_odom=[round(float(gx), 3), round(float(gy), 3)])
-        try:
+        goal = Target.at(Frame.ODOM, (float(gx), float(gy), 0.0))
+        async with DriveDot(robot, beam, goal, outcome) as dot:
+            machine.go(State.MOVING, goal_odom=[round(float(gx), 3), round(float(gy), 3)])
             drive = await drive_to(robot, outcome.goal_odom)
-        finally:
-            await dot.close(outcome)
         return finish_drive(robot, machine, State.DONE, outcome, drive,
                             "goal not reached in time", dot.watch)
