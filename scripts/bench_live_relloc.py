@@ -77,11 +77,8 @@ async def main() -> None:
     logging.disable(logging.WARNING)
     rows = [await _run(args.demo, seed, args.lead, not args.rest)
             for seed in _seeds(args.seeds)]
-    # A run whose drive installed nothing keeps the relloc's own estimate.
-    for r in rows:
-        if r["live_error_m"] is None:
-            r["live_error_m"] = r["relloc_error_m"]
-    both = [r for r in rows if r["relloc_error_m"] is not None]
+    # (A drive that installed nothing reports the relloc's own estimate's error.)
+    both = [r for r in rows if None not in (r["relloc_error_m"], r["live_error_m"])]
     print(json.dumps({
         "bench": "live_relloc", "demo": args.demo, "seeds": args.seeds,
         "lead_m": args.lead, "person_follows": not args.rest,

@@ -264,7 +264,8 @@ class _Session:
 
     def start(self) -> None:
         robot = self.robot
-        self._collector = asyncio.get_running_loop().create_task(self._collect())
+        self._collector = asyncio.get_running_loop().create_task(
+            collect_rays(robot, self.buffer))
         self._claim = robot.claim("relloc")
         self._remove = robot.add_hook(self._play)
         robot.add_dot_listener(self._on_dot)
@@ -294,9 +295,6 @@ class _Session:
         self.buffer.push_dot(stamp_ns, p_base)
         self.t_dots.append(stamp_ns / NS_PER_S)
         self.p_dots.append(p_base.copy())
-
-    async def _collect(self) -> None:
-        await collect_rays(self.robot, self.buffer)
 
     def _pair(self) -> None:
         """Pair the rays that have a dot on both sides now, and stream them."""
